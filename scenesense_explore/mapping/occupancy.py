@@ -1,0 +1,258 @@
+"""A growing 3D log-odds occupancy map with OctoMap's update semantics.
+
+Voxel keys are integer indices on the world lattice, key = floor(p / voxel_size), the same
+lattice as the houses' ground truth, so crops and ground truth line up voxel for voxel.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenesense_explore.mapping.raycast import (
+    apply_updates,
+    depth_to_rays,
+    points_to_rays,
+    select_rays,
+    trace_free,
+)
+from scenesense_explore.sensors.camera import CameraConfig, Frame
+
+UNKNOWN, FREE, OCCUPIED = -1, 0, 1
+PAPER_CROP_SHAPE = (40, 40, 23)  # 4 m x 4 m x 2.3 m at 0.1 m, as SceneSense
+
+
+@functools.cache
+def _directions(camera: CameraConfig) -> np.ndarray:
+    return np.ascontiguousarray(camera.camera_directions().reshape(-1, 3))
+
+
+def _logit(p: float) -> float:
+    return float(np.log(p / (1 - p)))
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    """Sensor model and bounds of the map (probabilities in (0, 1), lengths in metres).
+
+    Defaults are SceneSense's running map: hit 0.85, miss 0.4, clamping 0.1 / 0.9 (OctoMap's
+    own defaults are 0.7 / 0.4 / 0.1192 / 0.971). A voxel is occupied above
+    ``occupied_threshold``, free at or below it, unknown if never touched by a ray. Returns
+    farther than ``max_range`` from the sensor mark free space up to the range only.
+    """
+
+    voxel_size: float = 0.1
+    prob_hit: float = 0.85
+    prob_miss: float = 0.4
+    clamp_min: float = 0.1
+    clamp_max: float = 0.9
+    occupied_threshold: float = 0.5
+    max_range: float = 6.0
+    grow_margin: int = 32  # voxels added on each side when the map grows
+
+    def __post_init__(self) -> None:
+        probs = (self.prob_hit, self.prob_miss, self.clamp_min, self.clamp_max)
+        if not all(0 < p < 1 for p in probs):
+            raise ValueError(f"probabilities must lie in (0, 1), got {probs}")
+        if not (self.prob_miss < 0.5 < self.prob_hit and self.clamp_min < self.clamp_max):
+            raise ValueError("need prob_miss < 0.5 < prob_hit and clamp_min < clamp_max")
+        if not (self.voxel_size > 0 and self.max_range > 0):
+            raise ValueError("voxel_size and max_range must be positive")
+
+
+@dataclass(frozen=True)
+class IntegrationStats:
+    """What one scan did to the map."""
+
+    rays: int  # valid rays integrated
+    dropped: int  # NaN or infinite depth values skipped
+    traced: int  # rays traced after de-duplication by endpoint voxel
+    hits: int  # voxels updated as occupied
+    misses: int  # voxels updated as free
+    newly_observed: int  # voxels that were unknown before this scan
+
+
+class OccupancyMap:
+    """Log-odds voxels (float32, NaN = unknown) in a dense block that grows on demand."""
+
+    def __init__(self, config: MapConfig | None = None) -> None:
+        self.config = config or MapConfig()
+        c = self.config
+        self._l_hit, self._l_miss = _logit(c.prob_hit), _logit(c.prob_miss)
+        self._l_min, self._l_max = _logit(c.clamp_min), _logit(c.clamp_max)
+        self._l_thresh = _logit(c.occupied_threshold)
+        self.logodds = np.full((0, 0, 0), np.nan, dtype=np.float32)
+        self.lo = np.zeros(3, dtype=np.int64)  # key of logodds[0, 0, 0]
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def voxel_size(self) -> float:
+        return self.config.voxel_size
+
+    def keys_of(self, points: np.ndarray) -> np.ndarray:
+        """Integer voxel keys of world points."""
+        return np.floor(np.asarray(points, dtype=np.float64) / self.voxel_size).astype(np.int64)
+
+    @property
+    def bounds_keys(self) -> tuple[np.ndarray, np.ndarray]:
+        """Inclusive lowest and exclusive highest key currently allocated."""
+        return self.lo.copy(), self.lo + np.array(self.logodds.shape)
+
+    def _ensure(self, kmin: np.ndarray, kmax: np.ndarray) -> None:
+        """Grow the block so keys kmin..kmax (inclusive) are allocated."""
+        lo, hi = self.bounds_keys
+        if self.logodds.size and np.all(kmin >= lo) and np.all(kmax < hi):
+            return
+        m = self.config.grow_margin
+        new_lo = np.minimum(lo, kmin - m) if self.logodds.size else kmin - m
+        new_hi = np.maximum(hi, kmax + 1 + m) if self.logodds.size else kmax + 1 + m
+        grown = np.full(tuple(new_hi - new_lo), np.nan, dtype=np.float32)
+        if self.logodds.size:
+            o = lo - new_lo
+            s = self.logodds.shape
+            grown[o[0] : o[0] + s[0], o[1] : o[1] + s[1], o[2] : o[2] + s[2]] = self.logodds
+        self.logodds, self.lo = grown, new_lo
+
+    # ------------------------------------------------------------------ updates
+    def integrate_points(
+        self, origin: np.ndarray, points: np.ndarray, max_range: float | None = None
+    ) -> IntegrationStats:
+        """Insert one scan: a sensor origin (3,) and surface points (N, 3) in world metres.
+        Non-finite points are dropped and counted."""
+        origin = self._check_origin(origin)
+        points = np.ascontiguousarray(points, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise ValueError(f"points must have shape (N, 3), got {points.shape}")
+        max_range = self.config.max_range if max_range is None else float(max_range)
+        rays = points_to_rays(points, origin, max_range, self.voxel_size)
+        return self._insert(origin, *rays)
+
+    def integrate_depth(
+        self,
+        depth: np.ndarray,
+        position: np.ndarray,
+        rotation: np.ndarray,
+        camera: CameraConfig,
+    ) -> IntegrationStats:
+        """Insert a z-depth image. Zeros are "no return" and skipped; NaN and infinite values
+        are dropped and counted; negative depths and a wrong image shape raise ValueError
+        (and leave the map untouched)."""
+        depth = np.asarray(depth)
+        if depth.shape != (camera.height, camera.width):
+            raise ValueError(
+                f"depth image has shape {depth.shape}, camera expects "
+                f"{(camera.height, camera.width)}"
+            )
+        if not np.issubdtype(depth.dtype, np.floating):
+            raise ValueError(f"depth must be a float image in metres, got dtype {depth.dtype}")
+        rotation = np.ascontiguousarray(rotation, dtype=np.float64)
+        if rotation.shape != (3, 3) or not np.isfinite(rotation).all():
+            raise ValueError("rotation must be a finite 3 x 3 matrix")
+        origin = self._check_origin(position)
+        rays = depth_to_rays(
+            depth, _directions(camera), rotation, origin, self.config.max_range, self.voxel_size
+        )
+        if rays[-1]:
+            raise ValueError(f"depth image has {rays[-1]} negative values; expected metres >= 0")
+        return self._insert(origin, *rays)
+
+    @staticmethod
+    def _check_origin(origin: np.ndarray) -> np.ndarray:
+        origin = np.asarray(origin, dtype=np.float64).reshape(3)
+        if not np.isfinite(origin).all():
+            raise ValueError(f"sensor origin must be finite, got {origin.tolist()}")
+        return origin
+
+    def _insert(
+        self, origin, ends, end_keys, is_hit, kmin, kmax, dropped, _neg
+    ) -> IntegrationStats:
+        if len(ends) == 0:
+            return IntegrationStats(0, dropped, 0, 0, 0, 0)
+        self._ensure(kmin, kmax)
+        shape = tuple(kmax - kmin + 1)
+        marks = np.zeros(shape, dtype=np.uint8)
+        free = np.zeros(shape, dtype=np.uint8)
+        trace_idx = np.empty(len(ends), dtype=np.int64)
+        n_trace = select_rays(end_keys, is_hit, kmin, marks, trace_idx)
+        trace_free(origin, ends, end_keys, trace_idx, n_trace, kmin, self.voxel_size, free)
+        o = kmin - self.lo
+        view = self.logodds[o[0] : o[0] + shape[0], o[1] : o[1] + shape[1], o[2] : o[2] + shape[2]]
+        hits, misses, new = apply_updates(
+            view, marks, free, self._l_hit, self._l_miss, self._l_min, self._l_max
+        )
+        return IntegrationStats(len(ends), dropped, int(n_trace), hits, misses, new)
+
+    def integrate(self, frame: Frame) -> IntegrationStats:
+        """Insert a camera frame."""
+        return self.integrate_depth(frame.depth, frame.position, frame.rotation, frame.config)
+
+    # ------------------------------------------------------------------ queries
+    def _classify(self, logodds: np.ndarray) -> np.ndarray:
+        out = np.full(logodds.shape, UNKNOWN, dtype=np.int8)
+        known = ~np.isnan(logodds)
+        out[known] = np.where(logodds[known] > self._l_thresh, OCCUPIED, FREE)
+        return out
+
+    def states(self) -> tuple[np.ndarray, np.ndarray]:
+        """The whole allocated block as int8 states (-1 unknown, 0 free, 1 occupied) and the
+        key of its first voxel."""
+        return self._classify(self.logodds), self.lo.copy()
+
+    def state_of_keys(self, keys: np.ndarray) -> np.ndarray:
+        """States of voxel keys (N, 3); keys outside the block are unknown."""
+        keys = np.asarray(keys, dtype=np.int64).reshape(-1, 3)
+        idx = keys - self.lo
+        inside = np.all((idx >= 0) & (idx < np.array(self.logodds.shape)), axis=1)
+        out = np.full(len(keys), UNKNOWN, dtype=np.int8)
+        sel = idx[inside]
+        out[inside] = self._classify(self.logodds[sel[:, 0], sel[:, 1], sel[:, 2]])
+        return out
+
+    def state_at(self, points: np.ndarray) -> np.ndarray:
+        """States of the voxels holding world points (N, 3)."""
+        return self.state_of_keys(self.keys_of(points))
+
+    def crop_keys(self, first_key: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
+        """Exact copy of the states of keys first_key .. first_key + shape; outside is unknown."""
+        first_key = np.asarray(first_key, dtype=np.int64)
+        out = np.full(shape, UNKNOWN, dtype=np.int8)
+        lo, hi = self.bounds_keys
+        a = np.maximum(first_key, lo)
+        b = np.minimum(first_key + np.array(shape), hi)
+        if np.any(b <= a):
+            return out
+        src = self.logodds[tuple(slice(s, e) for s, e in zip(a - lo, b - lo, strict=True))]
+        out[tuple(slice(s, e) for s, e in zip(a - first_key, b - first_key, strict=True))] = (
+            self._classify(src)
+        )
+        return out
+
+    def crop(
+        self,
+        center: np.ndarray,
+        shape: tuple[int, int, int] = PAPER_CROP_SHAPE,
+        z_min: float = -0.1,
+    ) -> np.ndarray:
+        """Local grid around a position, axis-aligned with the world: ``shape`` voxels in x, y
+        (centred on the voxel holding ``center``) and z (starting at the layer holding
+        ``z_min``; the default starts with the floor slab and spans floor to 2.2 m)."""
+        c = self.keys_of(np.array([center[0], center[1], z_min]))
+        first = np.array([c[0] - shape[0] // 2, c[1] - shape[1] // 2, c[2]])
+        return self.crop_keys(first, shape)
+
+    def crop_origin(
+        self, center: np.ndarray, shape: tuple[int, int, int] = PAPER_CROP_SHAPE, z_min=-0.1
+    ) -> np.ndarray:
+        """World coordinates of the corner of the crop returned by ``crop``."""
+        c = self.keys_of(np.array([center[0], center[1], z_min]))
+        return np.array([c[0] - shape[0] // 2, c[1] - shape[1] // 2, c[2]]) * self.voxel_size
+
+    def count(self, state: int) -> int:
+        """Number of voxels in a state (UNKNOWN counts only allocated voxels)."""
+        return int((self._classify(self.logodds) == state).sum())
+
+    def known_keys(self) -> np.ndarray:
+        """Keys (N, 3) of every observed voxel."""
+        return np.argwhere(~np.isnan(self.logodds)) + self.lo

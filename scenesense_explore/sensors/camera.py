@@ -1,0 +1,139 @@
+"""A pinhole RGB-D camera over a house mesh, by Open3D ray casting on the CPU."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenesense_explore.houses.geometry import TriangleMesh
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Camera intrinsics and mounting. Lengths in metres, angles in degrees.
+
+    The camera looks along the robot's heading, tilted by ``pitch_deg`` (positive up), from
+    ``mount_height`` above the floor. Depth is z-depth along the optical axis; a pixel whose
+    ray meets nothing within ``max_range`` (of z-depth) reads 0.0, the documented
+    "no return" sentinel (never NaN).
+
+    Noise models (off by default, seeded by the caller's generator): ``depth_noise`` is the
+    standard deviation of multiplicative Gaussian noise (sigma = depth_noise * depth, as for
+    stereo and structured-light sensors); ``dropout`` is the probability that a pixel returns 0.
+    """
+
+    width: int = 256
+    height: int = 256
+    hfov_deg: float = 90.0
+    mount_height: float = 0.9
+    pitch_deg: float = 0.0
+    max_range: float = 6.0
+    depth_noise: float = 0.0
+    dropout: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.width < 1 or self.height < 1:
+            raise ValueError(f"camera resolution must be positive, got {self.width}x{self.height}")
+        if not 1.0 <= self.hfov_deg <= 170.0:
+            raise ValueError(f"hfov_deg must lie in 1..170, got {self.hfov_deg}")
+        if not self.max_range > 0:
+            raise ValueError(f"max_range must be positive, got {self.max_range}")
+        if self.depth_noise < 0 or not 0 <= self.dropout < 1:
+            raise ValueError("depth_noise must be >= 0 and dropout in [0, 1)")
+
+    @property
+    def focal(self) -> float:
+        """Focal length in pixels (square pixels)."""
+        return self.width / 2 / np.tan(np.radians(self.hfov_deg) / 2)
+
+    def camera_directions(self) -> np.ndarray:
+        """(H, W, 3) ray directions in the camera frame (x right, y down, z forward), with unit
+        forward component so that the ray parameter of a hit is its z-depth."""
+        u = np.arange(self.width) + 0.5 - self.width / 2
+        v = np.arange(self.height) + 0.5 - self.height / 2
+        uu, vv = np.meshgrid(u / self.focal, v / self.focal)
+        return np.stack([uu, vv, np.ones_like(uu)], axis=-1)
+
+
+def camera_rotation(yaw: float, pitch: float) -> np.ndarray:
+    """World-from-camera rotation: columns are the camera's x (right), y (down), z (forward)."""
+    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    forward = np.array([cy * cp, sy * cp, sp])
+    right = np.array([sy, -cy, 0.0])
+    down = np.cross(forward, right)
+    return np.stack([right, down, forward], axis=1)
+
+
+@dataclass
+class Frame:
+    """One RGB-D image and where it was taken from."""
+
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32 z-depth in metres; 0 = no return
+    position: np.ndarray  # (3,) camera centre in the world, metres
+    rotation: np.ndarray  # (3, 3) world-from-camera
+    config: CameraConfig
+
+    def points(self) -> tuple[np.ndarray, np.ndarray]:
+        """World coordinates (N, 3) of every pixel with a return, and their colours (N, 3)."""
+        valid = self.depth > 0
+        rays = self.config.camera_directions()[valid] * self.depth[valid][:, None]
+        return rays @ self.rotation.T + self.position, self.rgb[valid].astype(np.float32) / 255
+
+
+class RGBDCamera:
+    """Renders RGB-D frames of one mesh. Build it inside each worker process: the Open3D
+    scene it holds cannot be pickled."""
+
+    def __init__(self, mesh: TriangleMesh, config: CameraConfig | None = None) -> None:
+        import open3d as o3d
+
+        self.config = config or CameraConfig()
+        self._o3d = o3d
+        self._scene = o3d.t.geometry.RaycastingScene()
+        self._scene.add_triangles(
+            o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+            o3d.core.Tensor(mesh.faces.astype(np.uint32)),
+        )
+        self._colors = np.vstack([mesh.face_colors, [[0, 0, 0]]]).astype(np.float32)
+        self._dirs = self.config.camera_directions().reshape(-1, 3)
+        self._dir_norm = np.linalg.norm(self._dirs, axis=1)
+        self._rays = np.empty((len(self._dirs), 6), dtype=np.float32)
+
+    def render(
+        self, x: float, y: float, yaw: float, rng: np.random.Generator | None = None
+    ) -> Frame:
+        """The frame seen from robot pose (x, y, yaw); ``rng`` drives the noise models."""
+        cfg = self.config
+        pose = np.array([x, y, yaw], dtype=float)
+        if not np.isfinite(pose).all():
+            raise ValueError(f"camera pose must be finite, got {pose.tolist()}")
+        position = np.array([x, y, cfg.mount_height])
+        rotation = camera_rotation(yaw, np.radians(cfg.pitch_deg))
+        self._rays[:, :3] = position
+        self._rays[:, 3:] = self._dirs @ rotation.T
+        hit = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(self._rays))
+        depth = hit["t_hit"].numpy()
+        prim = hit["primitive_ids"].numpy()
+        normals = hit["primitive_normals"].numpy()
+        valid = depth <= cfg.max_range  # inf (no hit) fails this too
+        depth = np.where(valid, depth, 0.0).astype(np.float32)
+        prim = np.where(valid, prim, len(self._colors) - 1).astype(np.int64)
+        # Lambert shading under a headlight: surfaces facing the camera are bright.
+        cos = np.abs(np.einsum("ij,ij->i", normals, self._rays[:, 3:])) / self._dir_norm
+        shade = np.where(valid, 0.3 + 0.7 * cos, 0.0)
+        rgb = (self._colors[prim] * shade[:, None] * 255).astype(np.uint8)
+        shape = (cfg.height, cfg.width)
+        depth = depth.reshape(shape)
+        if rng is not None and (cfg.depth_noise > 0 or cfg.dropout > 0):
+            depth = self._add_noise(depth, rng)
+        return Frame(rgb.reshape(*shape, 3), depth, position, rotation, cfg)
+
+    def _add_noise(self, depth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        cfg = self.config
+        noisy = depth * (1 + cfg.depth_noise * rng.standard_normal(depth.shape, np.float32))
+        noisy = np.where((depth > 0) & (noisy > 0) & (noisy <= cfg.max_range), noisy, 0.0)
+        if cfg.dropout > 0:
+            noisy[rng.random(depth.shape) < cfg.dropout] = 0.0
+        return noisy.astype(np.float32)

@@ -1,0 +1,267 @@
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from scenesense_explore.houses import Box, boxes_to_mesh, generate_house, voxelize_boxes
+from scenesense_explore.mapping import FREE, OCCUPIED, UNKNOWN, MapConfig, OccupancyMap
+from scenesense_explore.sensors import CameraConfig, RGBDCamera
+
+# A closed 4.1 m box room whose inner faces sit mid-voxel, so every return lands unambiguously.
+ROOM = [
+    Box((-2.05, -2.05, -0.1), (2.05, 2.05, -0.05), kind="floor"),
+    Box((-2.05, -2.05, 2.45), (2.05, 2.05, 2.5), kind="ceiling"),
+    Box((-2.05, -2.05, -0.05), (-1.95, 2.05, 2.45)),
+    Box((1.95, -2.05, -0.05), (2.05, 2.05, 2.45)),
+    Box((-1.95, -2.05, -0.05), (1.95, -1.95, 2.45)),
+    Box((-1.95, 1.95, -0.05), (1.95, 2.05, 2.45)),
+    Box((0.45, -0.55, -0.05), (0.95, 0.55, 0.75), kind="table"),
+]
+
+
+def _crossed_voxels(a, b, voxel, strict):
+    """Voxels a segment crosses with positive length (strict) or merely touches (not)."""
+    lo = np.floor(np.minimum(a, b) / voxel).astype(int) - 1
+    hi = np.floor(np.maximum(a, b) / voxel).astype(int) + 1
+    grid = np.stack(
+        np.meshgrid(*[np.arange(l, h + 1) for l, h in zip(lo, hi, strict=True)], indexing="ij"), -1
+    )
+    keys = grid.reshape(-1, 3)
+    d = b - a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0 = (keys * voxel - a) / d
+        t1 = ((keys + 1) * voxel - a) / d
+    tmin = np.where(d == 0, -np.inf, np.minimum(t0, t1))
+    tmax = np.where(d == 0, np.inf, np.maximum(t0, t1))
+    inside = (keys * voxel <= a) & (a <= (keys + 1) * voxel)
+    ok_axis = (d != 0) | inside
+    enter = np.maximum(tmin.max(axis=1), 0.0)
+    leave = np.minimum(tmax.min(axis=1), 1.0)
+    hit = ok_axis.all(axis=1) & ((leave - enter > 1e-9) if strict else (leave - enter >= -1e-9))
+    return {tuple(k) for k in keys[hit]}
+
+
+def reference_update(origin, points, voxel=0.1, max_range=6.0):
+    """Exact reference: hits are endpoint voxels; free voxels are those crossed by one
+    representative ray per endpoint voxel, as (strictly crossed, touched) bounds."""
+    ends, hit_keys = {}, set()
+    for p in points:
+        d = p - origin
+        dist = np.linalg.norm(d)
+        end = p if dist <= max_range else origin + d * max_range / dist
+        key = tuple(np.floor(end / voxel).astype(int))
+        if dist <= max_range:
+            hit_keys.add(key)
+        ends.setdefault(key, end)
+    strict, touched = set(), set()
+    for key, end in ends.items():
+        strict |= _crossed_voxels(origin, end, voxel, True) - {key}
+        touched |= _crossed_voxels(origin, end, voxel, False) - {key}
+    return hit_keys, strict - hit_keys, touched - hit_keys
+
+
+def known_sets(m: OccupancyMap):
+    state, lo = m.states()
+    occ = {tuple(k + lo) for k in np.argwhere(state == OCCUPIED)}
+    free = {tuple(k + lo) for k in np.argwhere(state == FREE)}
+    return occ, free
+
+
+def test_axis_aligned_rays_are_exact():
+    m = OccupancyMap()
+    origin = np.array([0.05, 0.05, 0.05])
+    pts = origin + np.array([[1.0, 0, 0], [-0.5, 0, 0], [0, 0.3, 0], [0, 0, -0.2]])
+    m.integrate_points(origin, pts)
+    occ, free = known_sets(m)
+    assert occ == {(10, 0, 0), (-5, 0, 0), (0, 3, 0), (0, 0, -2)}
+    expected_free = {(i, 0, 0) for i in range(-4, 10)} | {(0, 1, 0), (0, 2, 0), (0, 0, -1)}
+    assert free == expected_free
+
+
+def test_box_room_from_known_pose_is_exact_and_never_marks_behind_surfaces():
+    mesh = boxes_to_mesh(ROOM)
+    cam = RGBDCamera(mesh, CameraConfig(width=48, height=40, hfov_deg=100, pitch_deg=-20))
+    frame = cam.render(-1.23, 0.31, 0.2)
+    assert (frame.depth > 0).all()
+    m = OccupancyMap()
+    m.integrate(frame)
+    occ, free = known_sets(m)
+    points, _ = frame.points()
+    ref_occ, ref_free_strict, ref_free_touched = reference_update(frame.position, points)
+    assert occ == ref_occ
+    assert ref_free_strict <= free <= ref_free_touched
+    gt = voxelize_boxes(ROOM)
+    solid = {tuple(k) for k in np.argwhere(gt.occupancy) + np.round(gt.origin / 0.1).astype(int)}
+    assert occ <= solid, "every hit lies on a surface voxel"
+    # Free voxels must hold some air: inside the walls, and not wholly inside the table.
+    interior = voxelize_boxes([Box((-1.95, -1.95, -0.05), (1.95, 1.95, 2.45))])
+    air = {tuple(k) for k in np.argwhere(interior.occupancy) + np.round(interior.origin / 0.1)}
+    table_core = {(i, j, k) for i in range(5, 9) for j in range(-5, 5) for k in range(0, 7)}
+    assert free <= air - table_core, "free space is never marked behind a surface"
+
+
+def test_single_scan_updates_each_voxel_once():
+    house = generate_house(2)
+    cam = RGBDCamera(house.mesh, CameraConfig(width=64, height=64))
+    m = OccupancyMap()
+    m.integrate(cam.render(*house.start_pose))
+    vals = m.logodds[~np.isnan(m.logodds)]
+    l_hit, l_miss = np.log(0.85 / 0.15), np.log(0.4 / 0.6)
+    assert np.all(np.isclose(vals, l_hit) | np.isclose(vals, l_miss))
+
+
+def test_clamping_and_repeated_scans():
+    m = OccupancyMap(MapConfig(clamp_max=0.9))
+    origin = np.array([0.05, 0.05, 0.05])
+    for _ in range(10):
+        m.integrate_points(origin, origin[None] + [[0.5, 0, 0]])
+    assert np.nanmax(m.logodds) == pytest.approx(np.log(9.0), rel=1e-6)
+
+
+def test_max_range_marks_free_up_to_range_only():
+    m = OccupancyMap(MapConfig(max_range=1.0))
+    origin = np.array([0.05, 0.05, 0.05])
+    m.integrate_points(origin, origin[None] + [[3.0, 0, 0]])
+    occ, free = known_sets(m)
+    assert not occ
+    assert free == {(i, 0, 0) for i in range(10)}
+
+
+def test_map_agrees_with_octomap_on_a_recorded_sequence():
+    pyoctomap = pytest.importorskip("pyoctomap")
+    house = generate_house(9)
+    cam = RGBDCamera(house.mesh, CameraConfig(width=96, height=96))
+    cfg = MapConfig()
+    m = OccupancyMap(cfg)
+    tree = pyoctomap.OcTree(cfg.voxel_size)
+    tree.setProbHit(cfg.prob_hit)
+    tree.setProbMiss(cfg.prob_miss)
+    tree.setClampingThresMin(cfg.clamp_min)
+    tree.setClampingThresMax(cfg.clamp_max)
+    x, y, yaw = house.start_pose
+    for step in range(6):
+        frame = cam.render(x, y, yaw + step * np.pi / 3)
+        m.integrate(frame)
+        pts, _ = frame.points()
+        tree.insertPointCloud(pts, frame.position, max_range=cfg.max_range,
+                              lazy_eval=False, discretize=False)  # fmt: skip
+    state, lo = m.states()
+    keys = np.argwhere(state >= 0)
+    same = 0
+    for key in keys:
+        node = tree.search((key + lo + 0.5) * cfg.voxel_size)
+        theirs = UNKNOWN if node is None else int(tree.isNodeOccupied(node))
+        same += theirs == state[tuple(key)]
+    assert same / len(keys) > 0.95
+
+
+def test_crops_are_exact_copies_with_unknown_outside():
+    m = OccupancyMap(MapConfig(grow_margin=0))
+    origin = np.array([0.05, 0.05, 0.55])
+    m.integrate_points(origin, origin[None] + [[0.6, 0, 0], [0, -0.4, 0]])
+    crop = m.crop(np.array([0.05, 0.05]), shape=(40, 40, 23), z_min=-0.1)
+    assert crop.shape == (40, 40, 23) and crop.dtype == np.int8
+    # voxel key (kx, ky, kz) sits at crop index (kx + 20, ky + 20, kz + 1)
+    assert crop[26, 20, 6] == OCCUPIED and crop[20, 16, 6] == OCCUPIED
+    assert (crop[20:26, 20, 6] == FREE).all() and (crop[20, 17:21, 6] == FREE).all()
+    assert (crop == OCCUPIED).sum() == 2 and (crop == FREE).sum() == 6 + 3
+    np.testing.assert_allclose(m.crop_origin(np.array([0.05, 0.05])), [-2.0, -2.0, -0.1])
+    # a crop reaching past the allocated block reports unknown there, exact inside
+    edge = m.crop(np.array([1.05, 0.05]), shape=(10, 3, 1), z_min=0.55)
+    assert edge[0, 1, 0] == FREE and edge[1, 1, 0] == OCCUPIED and (edge[2:] == UNKNOWN).all()
+    far = m.crop(np.array([50.0, 50.0]))
+    assert (far == UNKNOWN).all()
+
+
+def test_map_grows_and_keeps_what_it_knew():
+    m = OccupancyMap(MapConfig(grow_margin=2))
+    o = np.array([0.05, 0.05, 0.05])
+    m.integrate_points(o, o[None] + [[0.5, 0, 0]])
+    before = m.state_at(o[None] + [[0.5, 0, 0], [0.2, 0, 0]])
+    m.integrate_points(o + [20, -30, 1], (o + [20, -30, 1])[None] + [[0, 0.5, 0]])
+    after = m.state_at(o[None] + [[0.5, 0, 0], [0.2, 0, 0]])
+    np.testing.assert_array_equal(before, after)
+    assert m.state_at((o + [20, -29.5, 1])[None])[0] == OCCUPIED
+
+
+@given(
+    st.lists(
+        st.tuples(*[st.floats(-3, 3, allow_nan=False) for _ in range(3)]),
+        min_size=1,
+        max_size=40,
+    )
+)
+def test_hits_are_exactly_the_endpoint_voxels_in_range(offsets):
+    m = OccupancyMap(MapConfig(max_range=2.5))
+    origin = np.array([0.013, -0.021, 1.007])
+    pts = origin + np.array(offsets)
+    pts = pts[np.linalg.norm(pts - origin, axis=1) > 1e-3]
+    m.integrate_points(origin, pts)
+    occ, free = known_sets(m)
+    in_range = np.linalg.norm(pts - origin, axis=1) <= 2.5
+    assert occ == {tuple(k) for k in np.floor(pts[in_range] / 0.1).astype(int)}
+    assert not occ & free
+
+
+def _frame(house):
+    cam = RGBDCamera(house.mesh, CameraConfig(width=32, height=32))
+    return cam.render(*house.start_pose)
+
+
+def test_nan_and_inf_depth_are_dropped_and_counted(house0):
+    frame = _frame(house0)
+    clean, dirty = OccupancyMap(), OccupancyMap()
+    clean_depth = frame.depth.copy()
+    clean_depth[0, :3] = 0.0
+    clean.integrate_depth(clean_depth, frame.position, frame.rotation, frame.config)
+    depth = frame.depth.copy()
+    depth[0, :3] = [np.nan, np.inf, -np.inf]
+    stats = dirty.integrate_depth(depth, frame.position, frame.rotation, frame.config)
+    assert stats.dropped == 3
+    np.testing.assert_array_equal(clean.states()[0], dirty.states()[0])
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda f: (f.depth * -1, f.position, f.rotation), "negative"),
+        (lambda f: (f.depth[:, :10], f.position, f.rotation), "shape"),
+        (lambda f: (f.depth, f.position * np.nan, f.rotation), "finite"),
+        (lambda f: (f.depth, f.position, f.rotation * np.nan), "finite"),
+        (lambda f: (f.depth.astype(int), f.position, f.rotation), "float"),
+    ],
+)
+def test_bad_depth_input_raises_and_leaves_map_untouched(house0, change, message):
+    frame = _frame(house0)
+    m = OccupancyMap()
+    m.integrate(frame)
+    before = m.logodds.copy()
+    with pytest.raises(ValueError, match=message):
+        m.integrate_depth(*change(frame), frame.config)
+    np.testing.assert_array_equal(before, m.logodds)
+
+
+def test_camera_depth_is_z_depth_and_no_return_is_zero():
+    wall = [Box((2.0, -10, -1), (2.2, 10, 10))]
+    cam = RGBDCamera(boxes_to_mesh(wall), CameraConfig(width=64, height=48, mount_height=1.0))
+    frame = cam.render(0.0, 0.0, 0.0)
+    np.testing.assert_allclose(frame.depth, 2.0, atol=1e-5)
+    assert frame.rgb.shape == (48, 64, 3) and frame.rgb.dtype == np.uint8
+    assert frame.depth.dtype == np.float32
+    away = cam.render(0.0, 0.0, np.pi)
+    assert (away.depth == 0).all() and (away.rgb == 0).all()
+    with pytest.raises(ValueError, match="finite"):
+        cam.render(np.nan, 0.0, 0.0)
+
+
+def test_camera_noise_is_seeded_and_off_by_default(house0):
+    cfg = CameraConfig(width=32, height=32, depth_noise=0.02, dropout=0.1)
+    cam = RGBDCamera(house0.mesh, cfg)
+    a = cam.render(*house0.start_pose, rng=np.random.default_rng(3))
+    b = cam.render(*house0.start_pose, rng=np.random.default_rng(3))
+    clean = cam.render(*house0.start_pose)
+    np.testing.assert_array_equal(a.depth, b.depth)
+    assert not np.array_equal(a.depth, clean.depth)
+    assert (a.depth == 0).mean() > (clean.depth == 0).mean()
+    with pytest.raises(ValueError):
+        CameraConfig(dropout=1.5)
