@@ -13,6 +13,7 @@ import numpy as np
 
 from scenesense_explore.mapping.raycast import (
     apply_updates,
+    classify,
     depth_to_rays,
     points_to_rays,
     select_rays,
@@ -72,6 +73,7 @@ class IntegrationStats:
     hits: int  # voxels updated as occupied
     misses: int  # voxels updated as free
     newly_observed: int  # voxels that were unknown before this scan
+    new_keys: np.ndarray  # (newly_observed, 3) keys of those voxels
 
 
 class OccupancyMap:
@@ -169,7 +171,7 @@ class OccupancyMap:
         self, origin, ends, end_keys, is_hit, kmin, kmax, dropped, _neg
     ) -> IntegrationStats:
         if len(ends) == 0:
-            return IntegrationStats(0, dropped, 0, 0, 0, 0)
+            return IntegrationStats(0, dropped, 0, 0, 0, 0, np.zeros((0, 3), np.int64))
         self._ensure(kmin, kmax)
         shape = tuple(kmax - kmin + 1)
         marks = np.zeros(shape, dtype=np.uint8)
@@ -179,10 +181,12 @@ class OccupancyMap:
         trace_free(origin, ends, end_keys, trace_idx, n_trace, kmin, self.voxel_size, free)
         o = kmin - self.lo
         view = self.logodds[o[0] : o[0] + shape[0], o[1] : o[1] + shape[1], o[2] : o[2] + shape[2]]
+        new_idx = np.empty((marks.size, 3), dtype=np.int64)  # untouched pages cost nothing
         hits, misses, new = apply_updates(
-            view, marks, free, self._l_hit, self._l_miss, self._l_min, self._l_max
+            view, marks, free, self._l_hit, self._l_miss, self._l_min, self._l_max, new_idx
         )
-        return IntegrationStats(len(ends), dropped, int(n_trace), hits, misses, new)
+        new_keys = new_idx[:new] + kmin
+        return IntegrationStats(len(ends), dropped, int(n_trace), hits, misses, new, new_keys)
 
     def integrate(self, frame: Frame) -> IntegrationStats:
         """Insert a camera frame."""
@@ -190,10 +194,7 @@ class OccupancyMap:
 
     # ------------------------------------------------------------------ queries
     def _classify(self, logodds: np.ndarray) -> np.ndarray:
-        out = np.full(logodds.shape, UNKNOWN, dtype=np.int8)
-        known = ~np.isnan(logodds)
-        out[known] = np.where(logodds[known] > self._l_thresh, OCCUPIED, FREE)
-        return out
+        return classify(np.ascontiguousarray(logodds), np.float32(self._l_thresh))
 
     def states(self) -> tuple[np.ndarray, np.ndarray]:
         """The whole allocated block as int8 states (-1 unknown, 0 free, 1 occupied) and the

@@ -3,8 +3,8 @@
 One scan updates each voxel at most once, as OctoMap's ``insertPointCloud`` does: voxels that
 hold an endpoint are hits, every other voxel a ray passes through is a miss. Rays are
 de-duplicated by endpoint voxel first (one representative ray per voxel, the first in pixel
-order), then traced in parallel; marks are idempotent, so the result does not depend on the
-thread schedule.
+order), then traced. The kernels are single-threaded on purpose: an OpenMP pool would make
+the map unsafe in forked worker processes, and scaling out is done with processes.
 """
 
 from __future__ import annotations
@@ -39,11 +39,11 @@ def select_rays(end_keys, is_hit, lo, marks, trace_idx):  # pragma: no cover - n
     return n_trace
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True)
 def trace_free(origin, ends, end_keys, trace_idx, n_trace, lo, voxel, free):  # pragma: no cover
     """Mark every voxel strictly before each ray's endpoint voxel as traversed."""
     sx, sy, sz = free.shape
-    for t in numba.prange(n_trace):
+    for t in range(n_trace):
         r = trace_idx[t]
         d0 = ends[r, 0] - origin[0]
         d1 = ends[r, 1] - origin[1]
@@ -84,9 +84,10 @@ def trace_free(origin, ends, end_keys, trace_idx, n_trace, lo, voxel, free):  # 
 
 
 @numba.njit(cache=True)
-def apply_updates(logodds, marks, free, l_hit, l_miss, l_min, l_max):  # pragma: no cover
+def apply_updates(logodds, marks, free, l_hit, l_miss, l_min, l_max, new_idx):  # pragma: no cover
     """Log-odds update of every marked voxel (hits win over misses); clears the marks.
-    Unknown voxels hold NaN and start from 0. Returns (hits, misses, newly observed)."""
+    Unknown voxels hold NaN and start from 0; the indices of those observed now are written
+    to ``new_idx``. Returns (hits, misses, newly observed)."""
     hits = misses = new = 0
     sx, sy, sz = marks.shape
     for i in range(sx):
@@ -100,6 +101,7 @@ def apply_updates(logodds, marks, free, l_hit, l_miss, l_min, l_max):  # pragma:
                 v = logodds[i, j, k]
                 if np.isnan(v):
                     v = 0.0
+                    new_idx[new, 0], new_idx[new, 1], new_idx[new, 2] = i, j, k
                     new += 1
                 if m & MARK_HIT:
                     v = min(v + l_hit, l_max)
@@ -150,7 +152,7 @@ def _rays_from_offsets(offsets, valid, origin, max_range, voxel):  # pragma: no 
     return ends[:r], keys[:r], is_hit[:r], kmin, kmax
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True)
 def _depth_offsets(depth, dirs, rot):  # pragma: no cover - numba
     """Sensor-frame-to-world offsets of every pixel with a positive finite depth."""
     h, w = depth.shape
@@ -158,7 +160,7 @@ def _depth_offsets(depth, dirs, rot):  # pragma: no cover - numba
     valid = np.zeros(h * w, dtype=np.bool_)
     dropped = 0
     negative = 0
-    for v in numba.prange(h):
+    for v in range(h):
         for u in range(w):
             d = depth[v, u]
             if d != d or d == np.inf or d == -np.inf:
@@ -201,3 +203,14 @@ def points_to_rays(points, origin, max_range, voxel):  # pragma: no cover - numb
         valid[i] = True
     ends, keys, is_hit, kmin, kmax = _rays_from_offsets(offsets, valid, origin, max_range, voxel)
     return ends, keys, is_hit, kmin, kmax, dropped, 0
+
+
+@numba.njit(cache=True)
+def classify(logodds, threshold):  # pragma: no cover - numba
+    """int8 states of log-odds voxels: -1 unknown (NaN), 1 above threshold, else 0."""
+    flat = logodds.ravel()
+    out = np.empty(flat.size, dtype=np.int8)
+    for i in range(flat.size):
+        v = flat[i]
+        out[i] = -1 if v != v else (1 if v > threshold else 0)
+    return out.reshape(logodds.shape)

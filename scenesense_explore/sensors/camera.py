@@ -4,9 +4,42 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from scenesense_explore.houses.geometry import TriangleMesh
+
+
+@numba.njit(cache=True)
+def _fill_rays(rays, dirs, rot, position):  # pragma: no cover - numba
+    for r in range(dirs.shape[0]):
+        cx, cy, cz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
+        rays[r, 0], rays[r, 1], rays[r, 2] = position[0], position[1], position[2]
+        rays[r, 3] = rot[0, 0] * cx + rot[0, 1] * cy + rot[0, 2] * cz
+        rays[r, 4] = rot[1, 0] * cx + rot[1, 1] * cy + rot[1, 2] * cz
+        rays[r, 5] = rot[2, 0] * cx + rot[2, 1] * cy + rot[2, 2] * cz
+
+
+@numba.njit(cache=True)
+def _shade(t_hit, prim, normals, rays, inv_norm, colors, max_range):  # pragma: no cover
+    """Depth (0 beyond range) and Lambert-shaded colour under a headlight."""
+    n = t_hit.shape[0]
+    depth = np.empty(n, dtype=np.float32)
+    rgb = np.empty((n, 3), dtype=np.uint8)
+    for r in range(n):
+        t = t_hit[r]
+        if t <= max_range:
+            depth[r] = t
+            cos = abs(normals[r, 0] * rays[r, 3] + normals[r, 1] * rays[r, 4]
+                      + normals[r, 2] * rays[r, 5]) * inv_norm[r]  # fmt: skip
+            shade = (0.3 + 0.7 * cos) * 255.0
+            f = prim[r]
+            for c in range(3):
+                rgb[r, c] = np.uint8(min(255.0, colors[f, c] * shade))
+        else:
+            depth[r] = 0.0
+            rgb[r, 0] = rgb[r, 1] = rgb[r, 2] = 0
+    return depth, rgb
 
 
 @dataclass(frozen=True)
@@ -96,10 +129,11 @@ class RGBDCamera:
             o3d.core.Tensor(mesh.vertices.astype(np.float32)),
             o3d.core.Tensor(mesh.faces.astype(np.uint32)),
         )
-        self._colors = np.vstack([mesh.face_colors, [[0, 0, 0]]]).astype(np.float32)
-        self._dirs = self.config.camera_directions().reshape(-1, 3)
-        self._dir_norm = np.linalg.norm(self._dirs, axis=1)
+        self._colors = np.ascontiguousarray(mesh.face_colors, dtype=np.float32)
+        self._dirs = np.ascontiguousarray(self.config.camera_directions().reshape(-1, 3))
+        self._inv_norm = (1.0 / np.linalg.norm(self._dirs, axis=1)).astype(np.float32)
         self._rays = np.empty((len(self._dirs), 6), dtype=np.float32)
+        self._rays_tensor = o3d.core.Tensor.from_numpy(self._rays)  # shares memory
 
     def render(
         self, x: float, y: float, yaw: float, rng: np.random.Generator | None = None
@@ -111,19 +145,12 @@ class RGBDCamera:
             raise ValueError(f"camera pose must be finite, got {pose.tolist()}")
         position = np.array([x, y, cfg.mount_height])
         rotation = camera_rotation(yaw, np.radians(cfg.pitch_deg))
-        self._rays[:, :3] = position
-        self._rays[:, 3:] = self._dirs @ rotation.T
-        hit = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(self._rays))
-        depth = hit["t_hit"].numpy()
-        prim = hit["primitive_ids"].numpy()
-        normals = hit["primitive_normals"].numpy()
-        valid = depth <= cfg.max_range  # inf (no hit) fails this too
-        depth = np.where(valid, depth, 0.0).astype(np.float32)
-        prim = np.where(valid, prim, len(self._colors) - 1).astype(np.int64)
-        # Lambert shading under a headlight: surfaces facing the camera are bright.
-        cos = np.abs(np.einsum("ij,ij->i", normals, self._rays[:, 3:])) / self._dir_norm
-        shade = np.where(valid, 0.3 + 0.7 * cos, 0.0)
-        rgb = (self._colors[prim] * shade[:, None] * 255).astype(np.uint8)
+        _fill_rays(self._rays, self._dirs, rotation, position)
+        hit = self._scene.cast_rays(self._rays_tensor)
+        depth, rgb = _shade(
+            hit["t_hit"].numpy(), hit["primitive_ids"].numpy(), hit["primitive_normals"].numpy(),
+            self._rays, self._inv_norm, self._colors, np.float32(cfg.max_range),
+        )  # fmt: skip
         shape = (cfg.height, cfg.width)
         depth = depth.reshape(shape)
         if rng is not None and (cfg.depth_noise > 0 or cfg.dropout > 0):

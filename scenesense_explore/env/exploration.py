@@ -1,0 +1,294 @@
+"""The Gymnasium exploration environment: a MuJoCo robot with an RGB-D camera in a house."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from scenesense_explore.env.robot import Robot, RobotConfig
+from scenesense_explore.env.topdown import map_picture
+from scenesense_explore.houses import House, make_house, seeds_for
+from scenesense_explore.mapping import PAPER_CROP_SHAPE, MapConfig, OccupancyMap
+from scenesense_explore.metrics.coverage import CoverageTracker
+from scenesense_explore.sensors import CameraConfig, RGBDCamera
+
+ACTION_TYPES = ("velocity", "discrete", "waypoint")
+OBSERVATION_KEYS = ("rgb", "depth", "pose", "local_map")
+DISCRETE_ACTIONS = ("forward 0.25 m", "turn left 30 deg", "turn right 30 deg")
+
+
+class SceneSenseExploreEnv(gym.Env):
+    """Explore a house: observe as much of it as possible, without hitting anything.
+
+    * ``house``: a procedural seed, a mesh path, or None to draw a new house from ``split``
+      (among its first ``house_pool`` seeds) at every reset.
+    * ``action_type``: ``"velocity"`` (Box [-1, 1]^2: linear and angular velocity as fractions
+      of the robot's limits, held for ``control_dt`` seconds), ``"discrete"`` (forward 0.25 m,
+      turn left 30 deg, turn right 30 deg, as in Habitat's exploration tasks) or
+      ``"waypoint"`` (Box [-1, 1]^2: a target (x, y) in the robot frame, in units of
+      ``waypoint_range`` metres, reached by a built-in turn-then-drive follower).
+    * Observations (a Dict, any subset of ``OBSERVATION_KEYS``): ``rgb`` uint8 (H, W, 3),
+      ``depth`` float32 metres (0 = no return), ``pose`` float32 (x, y, yaw) and ``local_map``
+      int8 crop around the robot (-1 unknown, 0 free, 1 occupied; world-axis aligned).
+    * Reward: newly observed volume (m³) minus ``collision_penalty`` for each second in
+      contact. ``terminated`` when coverage reaches ``coverage_target``; ``truncated`` when the
+      simulated time exceeds ``time_limit_s`` (the registered env also has a step limit).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        house: int | str | Path | House | None = None,
+        split: str = "train",
+        house_pool: int = 64,
+        camera: CameraConfig | None = None,
+        map_config: MapConfig | None = None,
+        crop_shape: tuple[int, int, int] = PAPER_CROP_SHAPE,
+        robot: RobotConfig | None = None,
+        action_type: str = "velocity",
+        observations: tuple[str, ...] = OBSERVATION_KEYS,
+        control_dt: float = 0.1,
+        waypoint_range: float = 2.0,
+        coverage_target: float = 0.9,
+        collision_penalty: float = 1.0,
+        time_limit_s: float = 600.0,
+        random_start: bool = False,
+        render_mode: str | None = None,
+    ) -> None:
+        if action_type not in ACTION_TYPES:
+            raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
+        unknown = set(observations) - set(OBSERVATION_KEYS)
+        if unknown or not observations:
+            raise ValueError(f"observations must be a non-empty subset of {OBSERVATION_KEYS}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        if not 0 < coverage_target <= 1:
+            raise ValueError(f"coverage_target must lie in (0, 1], got {coverage_target}")
+        self.camera_config = camera or CameraConfig(width=128, height=128)
+        self.map_config = map_config or MapConfig()
+        self.robot_config = robot or RobotConfig()
+        self.crop_shape = tuple(int(n) for n in crop_shape)
+        self.action_type = action_type
+        self.observation_keys = tuple(observations)
+        self.control_dt = control_dt
+        self.waypoint_range = waypoint_range
+        self.coverage_target = coverage_target
+        self.collision_penalty = collision_penalty
+        self.time_limit_s = time_limit_s
+        self.random_start = random_start
+        self.render_mode = render_mode
+        self._house_spec = house
+        self._split, self._pool = split, house_pool
+        if house is None:
+            seeds_for(split, 1)  # validate the split now, not at the first reset
+        self._built_for: Any = object()
+        self.overlays: dict[str, np.ndarray] = {}
+
+        cam = self.camera_config
+        obs = {
+            "rgb": spaces.Box(0, 255, (cam.height, cam.width, 3), np.uint8),
+            "depth": spaces.Box(0.0, cam.max_range, (cam.height, cam.width), np.float32),
+            "pose": spaces.Box(
+                np.array([-1e4, -1e4, -np.pi], np.float32),
+                np.array([1e4, 1e4, np.pi], np.float32),
+                dtype=np.float32,
+            ),
+            "local_map": spaces.Box(-1, 1, self.crop_shape, np.int8),
+        }
+        self.observation_space = spaces.Dict({k: obs[k] for k in self.observation_keys})
+        if action_type == "velocity":
+            self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        elif action_type == "discrete":
+            self.action_space = spaces.Discrete(3)
+        else:
+            self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self._needs_reset = True
+
+    # ------------------------------------------------------------------ setup
+    def _build(self, spec: Any) -> None:
+        """(Re)build house-dependent objects; reused while the house stays the same."""
+        if spec == self._built_for:
+            return
+        self.house = make_house(spec)
+        self.robot = Robot(self.house, self.robot_config)
+        self.camera = RGBDCamera(self.house.mesh, self.camera_config)
+        self.coverage = CoverageTracker(self.house.ground_truth)
+        (x0, y0, _), (x1, y1, _) = self.house.mesh.bounds
+        self.bounds_xy = np.array([[x0, y0], [x1, y1]])
+        self._built_for = spec
+
+    def _start_pose(self) -> np.ndarray:
+        if not self.random_start:
+            return self.house.start_pose.copy()
+        gt = self.house.ground_truth
+        nav = np.argwhere(gt.navigable(self.robot_config.radius + 0.05, self.robot_config.height))
+        i, j = nav[self.np_random.integers(len(nav))]
+        return np.array([gt.centers(0)[i], gt.centers(1)[j], self.np_random.uniform(-np.pi, np.pi)])
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        spec = self._house_spec
+        if spec is None:
+            pool = seeds_for(self._split, self._pool)
+            spec = pool[int(self.np_random.integers(len(pool)))]
+        self._build(spec)
+        self.map = OccupancyMap(self.map_config)
+        self.coverage.reset()
+        options = options or {}
+        pose = np.asarray(options.get("start_pose", self._start_pose()), dtype=float)
+        if pose.shape != (3,) or not np.isfinite(pose).all():
+            raise ValueError(f"start_pose must be a finite (x, y, yaw), got {pose.tolist()}")
+        self.robot.reset(pose)
+        self.sim_time = 0.0
+        self.collisions = 0
+        self.collision_time = 0.0
+        self.trajectory = [self.robot.pose]
+        self.overlays = {}
+        self._needs_reset = False
+        new_volume = self._observe()
+        return self._observation(), self._info(new_volume)
+
+    # ------------------------------------------------------------------ stepping
+    def _check_action(self, action) -> None:
+        if self.action_type == "discrete":
+            if not (np.ndim(action) == 0 and float(action) in (0, 1, 2)):
+                raise ValueError(f"discrete action must be 0, 1 or 2 ({DISCRETE_ACTIONS}), "
+                                 f"got {action!r}")  # fmt: skip
+            return
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise ValueError(f"{self.action_type} action must have shape (2,), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        space = self.action_space
+        if np.any(a < space.low - 1e-6) or np.any(a > space.high + 1e-6):
+            raise ValueError(f"action {a.tolist()} is outside {space}")
+
+    def step(self, action):
+        if self._needs_reset:
+            raise RuntimeError("the episode has ended (or never started): call reset() first")
+        self._check_action(action)
+        contact_s, onsets, duration = self._act(action)
+        self.sim_time += duration
+        self.collisions += onsets
+        self.collision_time += contact_s
+        self.trajectory.append(self.robot.pose)
+        new_volume = self._observe()
+        reward = new_volume - self.collision_penalty * contact_s
+        terminated = self.coverage.fraction >= self.coverage_target
+        truncated = self.sim_time >= self.time_limit_s
+        self._needs_reset = terminated or truncated
+        return self._observation(), float(reward), terminated, truncated, self._info(new_volume)
+
+    def _act(self, action) -> tuple[float, int, float]:
+        """Run the action; returns (contact seconds, contact onsets, simulated seconds)."""
+        cfg = self.robot_config
+        if self.action_type == "velocity":
+            a = np.asarray(action, dtype=np.float64)
+            c, n = self.robot.step(a[0] * cfg.max_speed, a[1] * cfg.max_turn_rate, self.control_dt)
+            return c, n, self.control_dt
+        if self.action_type == "discrete":
+            x, y, yaw = self.robot.pose
+            if int(action) == 0:
+                target = (x + 0.25 * np.cos(yaw), y + 0.25 * np.sin(yaw))
+                return self.drive_to(np.array(target), None, timeout=3.0)
+            turn = np.radians(30.0) * (1 if int(action) == 1 else -1)
+            return self.drive_to(None, yaw + turn, timeout=3.0)
+        x, y, yaw = self.robot.pose
+        dx, dy = np.asarray(action, dtype=np.float64) * self.waypoint_range
+        target = np.array([x + dx * np.cos(yaw) - dy * np.sin(yaw),
+                           y + dx * np.sin(yaw) + dy * np.cos(yaw)])  # fmt: skip
+        return self.drive_to(target, None, timeout=8.0)
+
+    def drive_to(
+        self,
+        target_xy: np.ndarray | None,
+        target_yaw: float | None,
+        timeout: float,
+        tick: float = 0.05,
+        tolerance: float = 0.03,
+    ) -> tuple[float, int, float]:
+        """Turn-then-drive follower: rotate towards the target, drive to it (or turn to the
+        target heading). Stops at the target, at the timeout, or when blocked."""
+        cfg = self.robot_config
+        contact_s = elapsed = 0.0
+        onsets = 0
+        while elapsed < timeout - 1e-9:
+            x, y, yaw = self.robot.pose
+            if target_xy is not None:
+                dx, dy = target_xy[0] - x, target_xy[1] - y
+                dist = np.hypot(dx, dy)
+                if dist < tolerance:
+                    break
+                err = _wrap(np.arctan2(dy, dx) - yaw)
+                linear = min(cfg.max_speed, 1.5 * dist) * max(0.0, np.cos(err)) ** 4
+                angular = np.clip(3.0 * err, -cfg.max_turn_rate, cfg.max_turn_rate)
+            else:
+                err = _wrap(target_yaw - yaw)
+                if abs(err) < np.radians(1.0):
+                    break
+                linear, angular = 0.0, np.clip(3.0 * err, -cfg.max_turn_rate, cfg.max_turn_rate)
+            c, n = self.robot.step(linear, angular, tick)
+            contact_s, onsets, elapsed = contact_s + c, onsets + n, elapsed + tick
+        if elapsed == 0.0:  # already there: still advance time by one tick
+            c, n = self.robot.step(0.0, 0.0, tick)
+            contact_s, onsets, elapsed = c, n, tick
+        return contact_s, onsets, elapsed
+
+    # ------------------------------------------------------------------ sensing
+    def _observe(self) -> float:
+        x, y, yaw = self.robot.pose
+        self.frame = self.camera.render(x, y, yaw, rng=self.np_random)
+        stats = self.map.integrate(self.frame)
+        self.coverage.update(stats.new_keys)
+        return stats.newly_observed * self.map_config.voxel_size**3
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        obs = {}
+        keys = self.observation_keys
+        if "rgb" in keys:
+            obs["rgb"] = self.frame.rgb
+        if "depth" in keys:
+            obs["depth"] = self.frame.depth
+        if "pose" in keys:
+            obs["pose"] = self.robot.pose.astype(np.float32)
+        if "local_map" in keys:
+            obs["local_map"] = self.map.crop(self.robot.pose[:2], self.crop_shape)
+        return obs
+
+    def _info(self, new_volume: float) -> dict[str, Any]:
+        return {
+            "coverage": self.coverage.fraction,
+            "floor_area_m2": self.coverage.floor_area_m2,
+            "new_volume_m3": new_volume,
+            "collisions": self.collisions,
+            "collision_time_s": self.collision_time,
+            "pose": self.robot.pose,
+            "sim_time_s": self.sim_time,
+            "house": self.house.name,
+        }
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        return map_picture(
+            self.map,
+            self.bounds_xy,
+            band=(0.0, self.robot_config.height),
+            trajectory=np.array(self.trajectory),
+            pose=self.robot.pose,
+            robot_radius=self.robot_config.radius,
+            frontiers=self.overlays.get("frontiers"),
+            predicted=self.overlays.get("predicted"),
+            goal=self.overlays.get("goal"),
+        )
+
+
+def _wrap(angle: float) -> float:
+    return float((angle + np.pi) % (2 * np.pi) - np.pi)

@@ -1,0 +1,190 @@
+"""A planar ground robot in MuJoCo: a cylinder on x, y and yaw joints among the house's boxes.
+
+The house's static geometry enters MuJoCo as box geoms: the generator's own boxes for
+procedural houses, boxes greedily merged from ground-truth voxels for loaded meshes. The
+floor and ceiling are left out, so every contact is one with a wall or furniture.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numba
+import numpy as np
+
+from scenesense_explore.houses.geometry import Box
+from scenesense_explore.houses.groundtruth import GroundTruth
+from scenesense_explore.houses.house import House
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Robot body and limits. Metres, seconds, radians, kilograms."""
+
+    radius: float = 0.2
+    height: float = 1.0
+    mass: float = 20.0
+    max_speed: float = 1.0  # m/s, forward or backward
+    max_turn_rate: float = 1.5  # rad/s
+    max_accel: float = 2.0  # m/s²
+    max_turn_accel: float = 4.0  # rad/s²
+    physics_dt: float = 0.02  # s per MuJoCo step
+    clearance: float = 0.01  # gap between the floor and the bottom of the base
+
+
+@numba.njit(cache=True)
+def _greedy_boxes(occ):  # pragma: no cover - numba
+    """Cover the occupied voxels with few disjoint boxes: grow along x, then y, then z."""
+    nx, ny, nz = occ.shape
+    used = np.zeros_like(occ)
+    out = []
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx):
+                if not occ[i, j, k] or used[i, j, k]:
+                    continue
+                i1 = i
+                while i1 + 1 < nx and occ[i1 + 1, j, k] and not used[i1 + 1, j, k]:
+                    i1 += 1
+                j1 = j
+                grow = True
+                while grow and j1 + 1 < ny:
+                    for a in range(i, i1 + 1):
+                        if not occ[a, j1 + 1, k] or used[a, j1 + 1, k]:
+                            grow = False
+                            break
+                    if grow:
+                        j1 += 1
+                k1 = k
+                grow = True
+                while grow and k1 + 1 < nz:
+                    for a in range(i, i1 + 1):
+                        for b in range(j, j1 + 1):
+                            if not occ[a, b, k1 + 1] or used[a, b, k1 + 1]:
+                                grow = False
+                                break
+                        if not grow:
+                            break
+                    if grow:
+                        k1 += 1
+                used[i : i1 + 1, j : j1 + 1, k : k1 + 1] = True
+                out.append((i, j, k, i1 + 1, j1 + 1, k1 + 1))
+    return out
+
+
+def boxes_from_voxels(gt: GroundTruth, max_height: float = 2.5) -> list[Box]:
+    """Disjoint boxes exactly covering the occupied voxels above the floor slab."""
+    occ = gt.occupancy.copy()
+    occ[:, :, : gt.floor_layer + 1] = False
+    k_top = int(np.ceil((max_height - gt.origin[2]) / gt.voxel_size))
+    occ[:, :, k_top:] = False
+    v, o = gt.voxel_size, gt.origin
+    return [
+        Box(tuple(o + np.array(b[:3]) * v), tuple(o + np.array(b[3:]) * v), kind="voxels")
+        for b in _greedy_boxes(occ)
+    ]
+
+
+def collision_boxes(house: House) -> list[Box]:
+    """The static boxes the robot can hit (no floor, no ceiling)."""
+    if house.boxes is not None:
+        return [b for b in house.boxes if b.kind not in ("floor", "ceiling")]
+    return boxes_from_voxels(house.ground_truth)
+
+
+def build_model(house: House, robot: RobotConfig) -> mujoco.MjModel:
+    """Compile the MuJoCo model of this house with the robot at the origin."""
+    geoms = []
+    for n, b in enumerate(collision_boxes(house)):
+        c, h = b.center, b.size / 2
+        geoms.append(
+            f'<geom name="s{n}" type="box" pos="{c[0]:.5f} {c[1]:.5f} {c[2]:.5f}" '
+            f'size="{h[0]:.5f} {h[1]:.5f} {h[2]:.5f}"/>'
+        )
+    z = robot.clearance + robot.height / 2
+    kv_lin = 50.0 * robot.mass
+    inertia = robot.mass * robot.radius**2 / 2
+    xml = f"""
+<mujoco model="{house.name}">
+  <option timestep="{robot.physics_dt}" gravity="0 0 0" integrator="implicitfast"/>
+  <default><geom contype="1" conaffinity="1" friction="0.6 0.005 0.0001"/></default>
+  <worldbody>
+    {"".join(geoms)}
+    <body name="robot" pos="0 0 {z}">
+      <joint name="x" type="slide" axis="1 0 0"/>
+      <joint name="y" type="slide" axis="0 1 0"/>
+      <joint name="yaw" type="hinge" axis="0 0 1"/>
+      <geom name="base" type="cylinder" size="{robot.radius} {robot.height / 2}"
+            mass="{robot.mass}"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <velocity joint="x" kv="{kv_lin}" forcerange="-{4 * kv_lin} {4 * kv_lin}"
+              forcelimited="true"/>
+    <velocity joint="y" kv="{kv_lin}" forcerange="-{4 * kv_lin} {4 * kv_lin}"
+              forcelimited="true"/>
+    <velocity joint="yaw" kv="{50.0 * inertia}"/>
+  </actuator>
+</mujoco>"""
+    return mujoco.MjModel.from_xml_string(xml)
+
+
+class Robot:
+    """Drives the MuJoCo robot with velocity commands under acceleration limits and reports
+    contacts with the house."""
+
+    def __init__(self, house: House, config: RobotConfig | None = None) -> None:
+        self.config = config or RobotConfig()
+        self.model = build_model(house, self.config)
+        self.data = mujoco.MjData(self.model)
+        self._base = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "base")
+        self.command = np.zeros(2)  # current (linear, angular) command after rate limits
+        self.touching = False  # in contact at the end of the last physics step
+
+    def reset(self, pose: np.ndarray) -> None:
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:3] = pose
+        self.command[:] = 0
+        mujoco.mj_forward(self.model, self.data)
+        self.touching = self.in_contact()
+
+    @property
+    def pose(self) -> np.ndarray:
+        """(x, y, yaw) with yaw wrapped to [-pi, pi)."""
+        x, y, yaw = self.data.qpos[:3]
+        return np.array([x, y, (yaw + np.pi) % (2 * np.pi) - np.pi])
+
+    @property
+    def speed(self) -> float:
+        return float(np.hypot(self.data.qvel[0], self.data.qvel[1]))
+
+    def in_contact(self) -> bool:
+        """True while the base penetrates a wall or a piece of furniture."""
+        return any(
+            self._base in (c.geom1, c.geom2) and c.dist < 0
+            for c in self.data.contact[: self.data.ncon]
+        )
+
+    def step(self, linear: float, angular: float, duration: float) -> tuple[float, int]:
+        """Track a body-frame velocity command for ``duration`` seconds; returns the seconds
+        spent in contact with the house and the number of contacts that began."""
+        cfg = self.config
+        target = np.array(
+            [np.clip(linear, -cfg.max_speed, cfg.max_speed),
+             np.clip(angular, -cfg.max_turn_rate, cfg.max_turn_rate)]
+        )  # fmt: skip
+        limits = np.array([cfg.max_accel, cfg.max_turn_accel]) * cfg.physics_dt
+        contact_s, onsets = 0.0, 0
+        for _ in range(max(1, round(duration / cfg.physics_dt))):
+            self.command += np.clip(target - self.command, -limits, limits)
+            yaw = self.data.qpos[2]
+            v, w = self.command
+            self.data.ctrl[:] = (v * np.cos(yaw), v * np.sin(yaw), w)
+            mujoco.mj_step(self.model, self.data)
+            touching = bool(self.data.ncon) and self.in_contact()
+            if touching:
+                contact_s += cfg.physics_dt
+                onsets += not self.touching
+            self.touching = touching
+        return contact_s, onsets
