@@ -54,15 +54,75 @@ def cmd_house(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_demo(args: argparse.Namespace) -> int:
-    """The main job: build the default test house and picture it."""
-    from scenesense_explore.houses import seeds_for
+def _episode_config(args: argparse.Namespace):
+    from scenesense_explore.planners import EpisodeConfig, ExplorerConfig, LatencyModel, OmplConfig
+    from scenesense_explore.sensors import CameraConfig
 
-    ns = argparse.Namespace(
-        seed=seeds_for("test", 1)[0], mesh=None, out=args.out, format="ply",
-        up_axis="auto", unit_scale=1.0, allow_non_manifold=False,
+    explorer = ExplorerConfig(
+        policy=args.planner, goal_rule=args.goal_rule,
+        ompl=OmplConfig(planner=args.ompl_planner, iterations=args.iterations),
     )  # fmt: skip
-    return cmd_house(ns)
+    return EpisodeConfig(
+        seed=args.seed, explorer=explorer,
+        latency=LatencyModel(args.latency, args.latency_s),
+        camera=CameraConfig(width=args.resolution, height=args.resolution),
+        time_limit_s=args.time_limit, coverage_target=args.coverage_target,
+    )  # fmt: skip
+
+
+def _house_spec(text: str):
+    return int(text) if text.isdigit() else text
+
+
+def cmd_explore(args: argparse.Namespace) -> int:
+    """Run one exploration episode and write its metrics, trajectory and pictures."""
+    from scenesense_explore.planners import run_episode
+    from scenesense_explore.planners.report import write_episode
+
+    result = run_episode(_house_spec(args.house), _episode_config(args), progress=not args.quiet)
+    paths = write_episode(result, Path(args.out))
+    m = result.metrics
+    print(
+        f"{m['house']} {m['policy']}: coverage {m['coverage_final']:.1%} in "
+        f"{m['sim_time_s']:.0f} s ({m['end_reason']}), time to 90 %: {m['time_to_90_s']}, "
+        f"pauses {m['pauses']} ({m['pause_time_s']:.1f} s), collisions {m['collisions']}"
+    )
+    print(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """The main job: explore the default test house with both baselines, print a table."""
+    from scenesense_explore.houses import seeds_for
+    from scenesense_explore.houses.render import save_house_picture
+    from scenesense_explore.planners import run_episode
+    from scenesense_explore.planners.report import write_episode
+
+    house = seeds_for("test", 1)[0]
+    out = Path(args.out)
+    rows = []
+    for policy in ("conservative", "optimistic"):
+        ns = build_parser().parse_args(["explore", "--house", str(house), "--planner", policy,
+                                        "--out", str(out / policy), "--seed", "0"])  # fmt: skip
+        result = run_episode(house, _episode_config(ns), progress=True)
+        write_episode(result, out / policy)
+        rows.append(result.metrics)
+        if policy == "conservative":
+            save_house_picture(result.env.house, out / "house.png")
+    print(_table(rows))
+    print(f"results in {out}/")
+    return 0
+
+
+def _table(rows: list[dict]) -> str:
+    cols = [("policy", "{}"), ("coverage_final", "{:.1%}"), ("time_to_90_s", "{:.1f}"),
+            ("pauses", "{}"), ("pause_time_s", "{:.1f}"), ("collisions", "{}"),
+            ("path_length_m", "{:.1f}"), ("planning_ms_median", "{:.1f}")]  # fmt: skip
+    head = " | ".join(c for c, _ in cols)
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        lines.append(" | ".join("-" if r[c] is None else f.format(r[c]) for c, f in cols))
+    return "\n".join(lines)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -85,6 +145,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-non-manifold", action="store_true", help="accept non-manifold meshes")
     p.set_defaults(func=cmd_house)
 
+    p = sub.add_parser("explore", help="run one exploration episode and write its metrics")
+    p.add_argument("--house", default="9", help="procedural seed or mesh path (default 9, test)")
+    p.add_argument("--planner", choices=["conservative", "optimistic"], default="conservative",
+                   help="how unknown space counts for collision checking")  # fmt: skip
+    p.add_argument("--seed", type=int, default=0, help="episode seed")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--goal-rule", choices=["utility", "nearest"], default="utility")
+    p.add_argument(
+        "--ompl-planner",
+        default="RRTConnect",
+        help="RRTConnect, RRTstar, InformedRRTstar, BITstar, PRMstar, FMT, AORRTC",
+    )
+    p.add_argument("--iterations", type=int, default=4000, help="OMPL iteration budget")
+    p.add_argument("--latency", choices=["measured", "zero", "fixed"], default="measured",
+                   help="how planning compute is charged to simulated time")  # fmt: skip
+    p.add_argument("--latency-s", type=float, default=0.1, help="seconds per plan for 'fixed'")
+    p.add_argument("--resolution", type=int, default=128, help="camera pixels per side")
+    p.add_argument("--time-limit", type=float, default=600.0, help="simulated seconds")
+    p.add_argument("--coverage-target", type=float, default=0.95)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_explore)
+
     p = sub.add_parser("demo", help="run the main job on the default test house")
     p.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder")
     p.set_defaults(func=cmd_demo)
@@ -97,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         return int(args.func(args) or 0)
-    except HouseLoadError as exc:
+    except (HouseLoadError, ValueError) as exc:
         print(f"scenesense-explore: error: {exc}", file=sys.stderr)
         return 2
 

@@ -215,6 +215,7 @@ def test_loaded_mesh_house_uses_merged_voxel_boxes(tmp_path):
     cover = voxelize_boxes(boxes, gt.voxel_size)
     occ = gt.occupancy.copy()
     occ[:, :, : gt.floor_layer + 1] = False
+    occ[:, :, int(np.ceil((2.5 - gt.origin[2]) / gt.voxel_size)) :] = False  # no ceiling
     idx = np.argwhere(cover.occupancy) + np.round((cover.origin - gt.origin) / 0.1).astype(int)
     assert {tuple(i) for i in idx} == {tuple(i) for i in np.argwhere(occ)}
 

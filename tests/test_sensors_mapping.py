@@ -83,7 +83,7 @@ def test_box_room_from_known_pose_is_exact_and_never_marks_behind_surfaces():
     cam = RGBDCamera(mesh, CameraConfig(width=48, height=40, hfov_deg=100, pitch_deg=-20))
     frame = cam.render(-1.23, 0.31, 0.2)
     assert (frame.depth > 0).all()
-    m = OccupancyMap()
+    m = OccupancyMap(MapConfig(hit_nudge=0.0))  # exact OctoMap binning for the reference
     m.integrate(frame)
     occ, free = known_sets(m)
     points, _ = frame.points()
@@ -98,6 +98,18 @@ def test_box_room_from_known_pose_is_exact_and_never_marks_behind_surfaces():
     air = {tuple(k) for k in np.argwhere(interior.occupancy) + np.round(interior.origin / 0.1)}
     table_core = {(i, j, k) for i in range(5, 9) for j in range(-5, 5) for k in range(0, 7)}
     assert free <= air - table_core, "free space is never marked behind a surface"
+
+
+def test_hit_nudge_puts_boundary_surfaces_behind_their_face():
+    floor = [Box((-5, -5, -0.1), (5, 5, 0.0), kind="floor")]
+    cam = RGBDCamera(boxes_to_mesh(floor), CameraConfig(width=32, height=32, pitch_deg=-60))
+    frame = cam.render(0.0, 0.0, 0.0)
+    nudged, exact = OccupancyMap(), OccupancyMap(MapConfig(hit_nudge=0.0))
+    nudged.integrate(frame)
+    exact.integrate(frame)
+    occ_layers = {k[2] for k in known_sets(nudged)[0]}
+    assert occ_layers == {-1}, "floor hits land in the floor slab layer (z in [-0.1, 0))"
+    assert len(known_sets(exact)[0]) > 0
 
 
 def test_single_scan_updates_each_voxel_once():
@@ -192,7 +204,7 @@ def test_map_grows_and_keeps_what_it_knew():
     )
 )
 def test_hits_are_exactly_the_endpoint_voxels_in_range(offsets):
-    m = OccupancyMap(MapConfig(max_range=2.5))
+    m = OccupancyMap(MapConfig(max_range=2.5, hit_nudge=0.0))
     origin = np.array([0.013, -0.021, 1.007])
     pts = origin + np.array(offsets)
     pts = pts[np.linalg.norm(pts - origin, axis=1) > 1e-3]

@@ -10,11 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import mujoco
-import numba
 import numpy as np
 
 from scenesense_explore.houses.geometry import Box
-from scenesense_explore.houses.groundtruth import GroundTruth
+from scenesense_explore.houses.groundtruth import GroundTruth, greedy_boxes
 from scenesense_explore.houses.house import House
 
 
@@ -33,46 +32,6 @@ class RobotConfig:
     clearance: float = 0.01  # gap between the floor and the bottom of the base
 
 
-@numba.njit(cache=True)
-def _greedy_boxes(occ):  # pragma: no cover - numba
-    """Cover the occupied voxels with few disjoint boxes: grow along x, then y, then z."""
-    nx, ny, nz = occ.shape
-    used = np.zeros_like(occ)
-    out = []
-    for k in range(nz):
-        for j in range(ny):
-            for i in range(nx):
-                if not occ[i, j, k] or used[i, j, k]:
-                    continue
-                i1 = i
-                while i1 + 1 < nx and occ[i1 + 1, j, k] and not used[i1 + 1, j, k]:
-                    i1 += 1
-                j1 = j
-                grow = True
-                while grow and j1 + 1 < ny:
-                    for a in range(i, i1 + 1):
-                        if not occ[a, j1 + 1, k] or used[a, j1 + 1, k]:
-                            grow = False
-                            break
-                    if grow:
-                        j1 += 1
-                k1 = k
-                grow = True
-                while grow and k1 + 1 < nz:
-                    for a in range(i, i1 + 1):
-                        for b in range(j, j1 + 1):
-                            if not occ[a, b, k1 + 1] or used[a, b, k1 + 1]:
-                                grow = False
-                                break
-                        if not grow:
-                            break
-                    if grow:
-                        k1 += 1
-                used[i : i1 + 1, j : j1 + 1, k : k1 + 1] = True
-                out.append((i, j, k, i1 + 1, j1 + 1, k1 + 1))
-    return out
-
-
 def boxes_from_voxels(gt: GroundTruth, max_height: float = 2.5) -> list[Box]:
     """Disjoint boxes exactly covering the occupied voxels above the floor slab."""
     occ = gt.occupancy.copy()
@@ -82,7 +41,7 @@ def boxes_from_voxels(gt: GroundTruth, max_height: float = 2.5) -> list[Box]:
     v, o = gt.voxel_size, gt.origin
     return [
         Box(tuple(o + np.array(b[:3]) * v), tuple(o + np.array(b[3:]) * v), kind="voxels")
-        for b in _greedy_boxes(occ)
+        for b in greedy_boxes(occ)
     ]
 
 

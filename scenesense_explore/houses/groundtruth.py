@@ -171,3 +171,44 @@ def voxelize_mesh(
         delta = _winding_deltas(tri, origin, float(voxel_size), shape, _JITTER)
         occ |= np.cumsum(delta, axis=2)[:, :, :-1] > 0
     return GroundTruth(occ, origin, voxel_size)
+
+
+@numba.njit(cache=True)
+def greedy_boxes(occ):  # pragma: no cover - numba
+    """Cover the True voxels with few disjoint boxes, growing along x, then y, then z.
+    Returns (i0, j0, k0, i1, j1, k1) index ranges, end exclusive."""
+    nx, ny, nz = occ.shape
+    used = np.zeros_like(occ)
+    out = []
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx):
+                if not occ[i, j, k] or used[i, j, k]:
+                    continue
+                i1 = i
+                while i1 + 1 < nx and occ[i1 + 1, j, k] and not used[i1 + 1, j, k]:
+                    i1 += 1
+                j1 = j
+                grow = True
+                while grow and j1 + 1 < ny:
+                    for a in range(i, i1 + 1):
+                        if not occ[a, j1 + 1, k] or used[a, j1 + 1, k]:
+                            grow = False
+                            break
+                    if grow:
+                        j1 += 1
+                k1 = k
+                grow = True
+                while grow and k1 + 1 < nz:
+                    for a in range(i, i1 + 1):
+                        for b in range(j, j1 + 1):
+                            if not occ[a, b, k1 + 1] or used[a, b, k1 + 1]:
+                                grow = False
+                                break
+                        if not grow:
+                            break
+                    if grow:
+                        k1 += 1
+                used[i : i1 + 1, j : j1 + 1, k : k1 + 1] = True
+                out.append((i, j, k, i1 + 1, j1 + 1, k1 + 1))
+    return out

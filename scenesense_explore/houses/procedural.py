@@ -50,7 +50,7 @@ class HouseConfig:
     door_height: float = 2.1
     hallway_width: tuple[float, float] = (1.2, 1.5)
     room_width: tuple[float, float] = (2.6, 4.2)
-    ceiling: bool = False
+    ceiling: bool = True
     voxel_size: float = 0.1
     robot_radius: float = 0.25  # connectivity is guaranteed for this robot
     robot_height: float = 1.0

@@ -42,6 +42,11 @@ class MapConfig:
     own defaults are 0.7 / 0.4 / 0.1192 / 0.971). A voxel is occupied above
     ``occupied_threshold``, free at or below it, unknown if never touched by a ray. Returns
     farther than ``max_range`` from the sensor mark free space up to the range only.
+
+    ``hit_nudge`` moves each return that far further along its ray, into the surface it hit,
+    before it is binned: a floor or wall lying exactly on a voxel boundary (z = 0 for every
+    house here) then marks the voxel behind its surface, never the free voxel in front of it
+    by a rounding error. Set it to 0 for OctoMap's exact binning.
     """
 
     voxel_size: float = 0.1
@@ -51,6 +56,7 @@ class MapConfig:
     clamp_max: float = 0.9
     occupied_threshold: float = 0.5
     max_range: float = 6.0
+    hit_nudge: float = 0.005  # metres
     grow_margin: int = 32  # voxels added on each side when the map grows
 
     def __post_init__(self) -> None:
@@ -61,6 +67,8 @@ class MapConfig:
             raise ValueError("need prob_miss < 0.5 < prob_hit and clamp_min < clamp_max")
         if not (self.voxel_size > 0 and self.max_range > 0):
             raise ValueError("voxel_size and max_range must be positive")
+        if not 0 <= self.hit_nudge < self.voxel_size / 2:
+            raise ValueError("hit_nudge must lie in [0, voxel_size / 2)")
 
 
 @dataclass(frozen=True)
@@ -128,7 +136,7 @@ class OccupancyMap:
         if points.ndim != 2 or points.shape[1] != 3:
             raise ValueError(f"points must have shape (N, 3), got {points.shape}")
         max_range = self.config.max_range if max_range is None else float(max_range)
-        rays = points_to_rays(points, origin, max_range, self.voxel_size)
+        rays = points_to_rays(points, origin, max_range, self.voxel_size, self.config.hit_nudge)
         return self._insert(origin, *rays)
 
     def integrate_depth(
@@ -154,8 +162,9 @@ class OccupancyMap:
             raise ValueError("rotation must be a finite 3 x 3 matrix")
         origin = self._check_origin(position)
         rays = depth_to_rays(
-            depth, _directions(camera), rotation, origin, self.config.max_range, self.voxel_size
-        )
+            depth, _directions(camera), rotation, origin, self.config.max_range,
+            self.voxel_size, self.config.hit_nudge,
+        )  # fmt: skip
         if rays[-1]:
             raise ValueError(f"depth image has {rays[-1]} negative values; expected metres >= 0")
         return self._insert(origin, *rays)

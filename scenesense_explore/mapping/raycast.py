@@ -115,9 +115,10 @@ def apply_updates(logodds, marks, free, l_hit, l_miss, l_min, l_max, new_idx):  
 
 
 @numba.njit(cache=True)
-def _rays_from_offsets(offsets, valid, origin, max_range, voxel):  # pragma: no cover - numba
-    """Endpoints (truncated at max_range), endpoint keys, hit flags and the key bounding box
-    (sensor included) of rays given as offsets from the sensor origin."""
+def _rays_from_offsets(offsets, valid, origin, max_range, voxel, nudge):  # pragma: no cover
+    """Endpoints (truncated at max_range; hits moved ``nudge`` metres further along the ray),
+    endpoint keys, hit flags and the key bounding box (sensor included) of rays given as
+    offsets from the sensor origin."""
     n = offsets.shape[0]
     ends = np.empty((n, 3))
     keys = np.empty((n, 3), dtype=np.int64)
@@ -135,6 +136,9 @@ def _rays_from_offsets(offsets, valid, origin, max_range, voxel):  # pragma: no 
         hit = dist2 <= max_range * max_range
         if not hit:
             s = max_range / np.sqrt(dist2)
+            x, y, z = x * s, y * s, z * s
+        elif nudge > 0.0 and dist2 > 0.0:
+            s = 1.0 + nudge / np.sqrt(dist2)
             x, y, z = x * s, y * s, z * s
         x, y, z = x + ox, y + oy, z + oz
         ends[r, 0], ends[r, 1], ends[r, 2] = x, y, z
@@ -179,16 +183,18 @@ def _depth_offsets(depth, dirs, rot):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True)
-def depth_to_rays(depth, dirs, rot, origin, max_range, voxel):  # pragma: no cover - numba
+def depth_to_rays(depth, dirs, rot, origin, max_range, voxel, nudge):  # pragma: no cover
     """Rays of the returns of a z-depth image (see ``_rays_from_offsets``), plus the number of
     NaN/inf pixels (dropped) and of negative ones."""
     offsets, valid, dropped, negative = _depth_offsets(depth, dirs, rot)
-    ends, keys, is_hit, kmin, kmax = _rays_from_offsets(offsets, valid, origin, max_range, voxel)
+    ends, keys, is_hit, kmin, kmax = _rays_from_offsets(
+        offsets, valid, origin, max_range, voxel, nudge
+    )
     return ends, keys, is_hit, kmin, kmax, dropped, negative
 
 
 @numba.njit(cache=True)
-def points_to_rays(points, origin, max_range, voxel):  # pragma: no cover - numba
+def points_to_rays(points, origin, max_range, voxel, nudge):  # pragma: no cover - numba
     """As ``depth_to_rays`` for world points (N, 3); non-finite points are dropped."""
     n = points.shape[0]
     offsets = np.empty((n, 3))
@@ -201,7 +207,9 @@ def points_to_rays(points, origin, max_range, voxel):  # pragma: no cover - numb
             continue
         offsets[i, 0], offsets[i, 1], offsets[i, 2] = x - origin[0], y - origin[1], z - origin[2]
         valid[i] = True
-    ends, keys, is_hit, kmin, kmax = _rays_from_offsets(offsets, valid, origin, max_range, voxel)
+    ends, keys, is_hit, kmin, kmax = _rays_from_offsets(
+        offsets, valid, origin, max_range, voxel, nudge
+    )
     return ends, keys, is_hit, kmin, kmax, dropped, 0
 
 

@@ -1,0 +1,178 @@
+"""Frontiers of the running 3D map: where known free space meets unknown space.
+
+Frontier cells are columns of the robot's height band that hold observed free voxels and no
+occupied one, next (4-neighbour) to a column with no observation at all. They are clustered
+by 8-connectivity; each cluster gets a viewpoint (the reachable, collision-free column nearest
+its centroid), an information gain (unknown volume, floor to the gain height, in the columns
+visible from the viewpoint within sensor range, by 2-D ray casting) and a path cost
+(grid shortest-path length from the robot).
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+from scipy import ndimage
+
+from scenesense_explore.mapping import OCCUPIED, UNKNOWN
+from scenesense_explore.planners.collision import BandGrid, known_columns
+
+
+@dataclass
+class Frontier:
+    """One frontier cluster. Positions in world metres."""
+
+    cells: np.ndarray  # (N, 2) column indices into the grid
+    centroid: np.ndarray  # (2,) x, y
+    key_lo: np.ndarray = field(default_factory=lambda: np.zeros(2, np.int64))  # grid origin key
+    viewpoint: np.ndarray | None = None  # (2,) x, y
+    gain: float = 0.0  # m³ of unknown space visible from the viewpoint
+    cost: float = np.inf  # metres of grid path from the robot
+    utility: float = 0.0
+
+    @property
+    def size(self) -> int:
+        return len(self.cells)
+
+
+def frontier_mask(band: np.ndarray, swept: np.ndarray | None = None) -> np.ndarray:
+    """(nx, ny) free columns with a 4-neighbour column that has never been observed."""
+    known = known_columns(band, swept)
+    free = known & ~(band == OCCUPIED).any(axis=2)
+    unknown = ~known
+    near = np.zeros_like(unknown)
+    near[1:] |= unknown[:-1]
+    near[:-1] |= unknown[1:]
+    near[:, 1:] |= unknown[:, :-1]
+    near[:, :-1] |= unknown[:, 1:]
+    return free & near
+
+
+def cluster_frontiers(
+    grid: BandGrid,
+    band: np.ndarray,
+    min_size: int,
+    swept: np.ndarray | None = None,
+    ignored: np.ndarray | None = None,
+) -> list[Frontier]:
+    """Connected frontier clusters of at least ``min_size`` columns, largest first;
+    ``ignored`` columns are left out."""
+    mask = frontier_mask(band, swept)
+    if ignored is not None:
+        mask &= ~ignored
+    labels, count = ndimage.label(mask, structure=np.ones((3, 3)))
+    out = []
+    for lab, where in enumerate(ndimage.find_objects(labels), start=1):
+        if where is None:
+            continue
+        local = np.argwhere(labels[where] == lab)
+        if len(local) < min_size:
+            continue
+        cells = local + np.array([where[0].start, where[1].start])
+        centroid = grid.column_center(cells.mean(axis=0))
+        out.append(Frontier(cells, centroid, grid.key_lo[:2].copy()))
+    out.sort(key=lambda f: -f.size)
+    return out
+
+
+@numba.njit(cache=True)
+def _dijkstra(free, start_i, start_j, step):  # pragma: no cover - numba
+    """8-connected shortest path lengths (metres) over free cells; inf where unreachable."""
+    nx, ny = free.shape
+    dist = np.full((nx, ny), np.inf)
+    dist[start_i, start_j] = 0.0
+    heap = [(0.0, start_i, start_j)]
+    diag = step * np.sqrt(2.0)
+    while heap:
+        d, i, j = heapq.heappop(heap)
+        if d > dist[i, j]:
+            continue
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                if di == 0 and dj == 0:
+                    continue
+                a, b = i + di, j + dj
+                if a < 0 or b < 0 or a >= nx or b >= ny or not free[a, b]:
+                    continue
+                if di != 0 and dj != 0 and not (free[i + di, j] and free[i, j + dj]):
+                    continue
+                nd = d + (diag if di != 0 and dj != 0 else step)
+                if nd < dist[a, b]:
+                    dist[a, b] = nd
+                    heapq.heappush(heap, (nd, a, b))
+    return dist
+
+
+def path_lengths(nav: np.ndarray, start: np.ndarray, voxel_size: float) -> np.ndarray:
+    """Grid path length from a start cell (clamped to the nearest navigable cell)."""
+    i, j = int(start[0]), int(start[1])
+    if not (0 <= i < nav.shape[0] and 0 <= j < nav.shape[1]) or not nav[i, j]:
+        cand = np.argwhere(nav)
+        if len(cand) == 0:
+            return np.full(nav.shape, np.inf)
+        i, j = cand[np.argmin(np.hypot(cand[:, 0] - i, cand[:, 1] - j))]
+    return _dijkstra(nav, int(i), int(j), float(voxel_size))
+
+
+@numba.njit(cache=True)
+def _visible_unknown(unknown_count, blocked, ci, cj, max_cells, n_rays):  # pragma: no cover
+    """Unknown voxels in columns visible from (ci, cj): rays stop at blocked columns."""
+    nx, ny = blocked.shape
+    seen = np.zeros((nx, ny), dtype=np.bool_)
+    total = 0
+    for r in range(n_rays):
+        ang = 2.0 * np.pi * r / n_rays
+        dx, dy = np.cos(ang), np.sin(ang)
+        for s in range(1, 2 * max_cells):
+            t = 0.5 * s
+            if t > max_cells:
+                break
+            i = int(np.floor(ci + 0.5 + dx * t))
+            j = int(np.floor(cj + 0.5 + dy * t))
+            if i < 0 or j < 0 or i >= nx or j >= ny or blocked[i, j]:
+                break
+            if not seen[i, j]:
+                seen[i, j] = True
+                total += unknown_count[i, j]
+    return total
+
+
+def score_frontiers(
+    frontiers: list[Frontier],
+    grid: BandGrid,
+    nav: np.ndarray,
+    robot_xy: np.ndarray,
+    sensor_range: float,
+    length_scale: float,
+    is_free=None,
+) -> list[Frontier]:
+    """Fill viewpoint, gain, cost and utility = gain * exp(-cost / length_scale) in place.
+    ``is_free(x, y)`` (the planner's collision check) vets viewpoints. Returns the frontiers
+    with a reachable viewpoint, best utility first."""
+    v = grid.voxel_size
+    dist = path_lengths(nav, grid.column_index(robot_xy), v)
+    reach = np.isfinite(dist)
+    cells = np.argwhere(reach)
+    if len(cells) == 0:
+        return []
+    unknown_count = (grid.states == UNKNOWN).sum(axis=2).astype(np.int64)
+    blocked = (grid.states == OCCUPIED).any(axis=2)
+    max_cells = int(sensor_range / v)
+    scored = []
+    for f in frontiers:
+        c = grid.column_index(f.centroid)
+        order = np.argsort(np.hypot(cells[:, 0] - c[0], cells[:, 1] - c[1]))[:25]
+        for i, j in cells[order]:
+            xy = grid.column_center(np.array([i, j]))
+            if is_free is None or is_free(xy[0], xy[1]):
+                f.viewpoint, f.cost = xy, float(dist[i, j])
+                seen = _visible_unknown(unknown_count, blocked, int(i), int(j), max_cells, 48)
+                f.gain = float(seen) * v**3
+                f.utility = f.gain * float(np.exp(-f.cost / length_scale))
+                scored.append(f)
+                break
+    scored.sort(key=lambda f: -f.utility)
+    return scored

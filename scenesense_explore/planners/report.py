@@ -1,0 +1,46 @@
+"""Writing episode results: metrics JSON, trajectory CSV, coverage plot, top-down picture."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def write_episode(result, out: Path) -> list[Path]:
+    """Write ``metrics.json``, ``trajectory.csv``, ``coverage.png`` and ``run.png``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    metrics_path = out / "metrics.json"
+    metrics_path.write_text(json.dumps(result.metrics, indent=2, sort_keys=True))
+    traj = result.trajectory()
+    traj_path = out / "trajectory.csv"
+    with traj_path.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["time_s", "x_m", "y_m", "yaw_rad", "coverage"])
+        writer.writerows(np.round(traj, 5).tolist())
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=110)
+    ax.plot(traj[:, 0], traj[:, 4] * 100, color="tab:blue")
+    for level in (50, 80, 90):
+        ax.axhline(level, color="grey", lw=0.5, ls=":")
+    waiting = np.array(result.recorder.waiting)
+    if waiting.any():
+        ax.fill_between(traj[:, 0], 0, 100, where=waiting, color="tab:red", alpha=0.25,
+                        step="pre", label="paused (waiting for a plan)")  # fmt: skip
+        ax.legend(loc="lower right", fontsize=8)
+    m = result.metrics
+    ax.set(xlabel="simulated time (s)", ylabel="coverage (%)", ylim=(0, 100),
+           title=f"{m['house']}, {m['policy']}: {m['coverage_final']:.1%}")  # fmt: skip
+    fig.tight_layout()
+    coverage_path = out / "coverage.png"
+    fig.savefig(coverage_path)
+    plt.close(fig)
+    picture_path = out / "run.png"
+    plt.imsave(picture_path, result.env.render())
+    return [metrics_path, traj_path, coverage_path, picture_path]

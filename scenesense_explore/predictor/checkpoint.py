@@ -1,0 +1,120 @@
+"""Checkpoints as JSON + safetensors only: loading never unpickles anything.
+
+A checkpoint directory holds ``config.json`` (format tag, the PredictorConfig, free metadata) and
+``model.safetensors`` (the state dict).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+
+from scenesense_explore.predictor.config import PredictorConfig
+from scenesense_explore.predictor.model import OccupancyDenoiser
+
+FORMAT = "scenesense-explore-predictor"
+FORMAT_VERSION = 1
+CONFIG_FILE = "config.json"
+WEIGHTS_FILE = "model.safetensors"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be used: missing, corrupt, or not matching its config."""
+
+
+class CheckpointNotFoundError(CheckpointError, FileNotFoundError):
+    """A checkpoint file or directory that does not exist."""
+
+
+def save_checkpoint(
+    directory: str | Path,
+    model: OccupancyDenoiser,
+    config: PredictorConfig | None = None,
+    extra_metadata: dict[str, Any] | None = None,
+) -> Path:
+    """Write ``model`` (and its config, default ``model.config``) to ``directory``; return it."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    config = config or model.config
+    header = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "config": config.to_dict(),
+        "metadata": extra_metadata or {},
+    }
+    text = json.dumps(header, indent=2)  # fails before touching the weights if not JSON-ready
+    state = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
+    save_file(state, str(directory / WEIGHTS_FILE), metadata={"format": FORMAT})
+    (directory / CONFIG_FILE).write_text(text)
+    return directory
+
+
+def read_config(directory: str | Path) -> tuple[PredictorConfig, dict[str, Any]]:
+    """The config and metadata of a checkpoint directory, without touching its weights."""
+    path = Path(directory) / CONFIG_FILE
+    if not path.is_file():
+        raise CheckpointNotFoundError(f"checkpoint config not found: {path}")
+    try:
+        header = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{path} is not valid JSON: {exc}") from exc
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise CheckpointError(f"{path} is not a {FORMAT} checkpoint config")
+    if header.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(
+            f"{path} has format version {header.get('format_version')}; "
+            f"this code reads version {FORMAT_VERSION}"
+        )
+    try:
+        config = PredictorConfig.from_dict(header["config"])
+    except (KeyError, ValueError) as exc:
+        raise CheckpointError(f"{path} holds an invalid config: {exc}") from exc
+    return config, header.get("metadata", {})
+
+
+def read_tensors(path: str | Path) -> dict[str, torch.Tensor]:
+    """All tensors of a safetensors file, as CPU tensors; CheckpointError if missing or corrupt."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointNotFoundError(f"checkpoint weights not found: {path}")
+    try:
+        return load_file(str(path), device="cpu")
+    except (SafetensorError, OSError, ValueError, RuntimeError) as exc:
+        raise CheckpointError(f"{path} is not a readable safetensors file: {exc}") from exc
+
+
+def load_state(model: torch.nn.Module, state: dict[str, torch.Tensor], source: str | Path) -> None:
+    """Copy ``state`` into ``model``, naming missing, unexpected and mis-shaped tensors."""
+    expected = model.state_dict()
+    missing = sorted(set(expected) - set(state))
+    unexpected = sorted(set(state) - set(expected))
+    wrong = [
+        f"{k}: file {tuple(state[k].shape)} vs config {tuple(v.shape)}"
+        for k, v in expected.items()
+        if k in state and state[k].shape != v.shape
+    ]
+    if missing or unexpected or wrong:
+        problems = [f"{len(missing)} missing (e.g. {missing[:3]})"] if missing else []
+        problems += [f"{len(unexpected)} unexpected (e.g. {unexpected[:3]})"] if unexpected else []
+        problems += [f"{len(wrong)} of the wrong shape (e.g. {wrong[:3]})"] if wrong else []
+        raise CheckpointError(f"{source} does not match its config: tensors " + "; ".join(problems))
+    model.load_state_dict(state)
+
+
+def load_checkpoint(
+    directory: str | Path, device: str | torch.device = "cpu"
+) -> tuple[OccupancyDenoiser, PredictorConfig, dict[str, Any]]:
+    """Rebuild a checkpoint's model and load its weights; returns (model, config, metadata)."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise CheckpointNotFoundError(f"checkpoint directory not found: {directory}")
+    config, metadata = read_config(directory)
+    state = read_tensors(directory / WEIGHTS_FILE)
+    model = OccupancyDenoiser(config)
+    load_state(model, state, directory / WEIGHTS_FILE)
+    return model.to(device).eval(), config, metadata

@@ -1,0 +1,129 @@
+"""Model-versus-running-map evaluation on a split's shards (what ``predict-eval`` reports)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from scenesense_explore.predictor.data import check_shard_arrays, shard_paths
+from scenesense_explore.predictor.metrics_eval import (
+    fid_kid,
+    fid_kid_status,
+    grid_scores,
+    mmd,
+    vp_over_vo,
+)
+from scenesense_explore.predictor.predict import Predictor
+
+
+@dataclass
+class EvalData:
+    """Local maps, ground truth and (optionally) point clouds of a split, in shard order."""
+
+    local_map: np.ndarray  # (N, 40, 40, 23) int8
+    gt: np.ndarray  # (N, 40, 40, 23) bool
+    points: list[np.ndarray] | None  # N clouds (P, 6), when every shard has them
+
+
+def load_eval_data(data_dir: str | Path, max_samples: int | None = None) -> EvalData:
+    """Read the shards of ``data_dir`` in order, stopping after ``max_samples`` frames."""
+    maps, gts, clouds = [], [], []
+    have_points, total = True, 0
+    for path in shard_paths(data_dir):
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {key: z[key] for key in z.files if key in ("local_map", "gt", "points")}
+        check_shard_arrays(arrays, path)
+        n = len(arrays["gt"])
+        take = n if max_samples is None else min(n, max_samples - total)
+        maps.append(arrays["local_map"][:take])
+        gts.append(arrays["gt"][:take])
+        have_points = have_points and "points" in arrays
+        if have_points:
+            clouds.extend(arrays["points"][:take].astype(np.float32))
+        total += take
+        if max_samples is not None and total >= max_samples:
+            break
+    return EvalData(np.concatenate(maps), np.concatenate(gts), clouds if have_points else None)
+
+
+def _summary(pred: np.ndarray, data: EvalData, with_fid: bool) -> tuple[dict[str, Any], list]:
+    scores: dict[str, Any] = grid_scores(pred, data.gt, data.local_map)
+    scores["mmd"] = mmd(pred, data.gt) if len(pred) >= 2 else None
+    ratios = vp_over_vo(pred, data.local_map)
+    finite = ratios[np.isfinite(ratios)]
+    scores["vp_over_vo_mean"] = float(finite.mean()) if len(finite) else None
+    if with_fid:
+        result = fid_kid(pred, data.gt)
+        scores["fid"], scores["kid_x1000"] = result.get("fid"), result.get("kid_x1000")
+    series = [None if not np.isfinite(r) else round(float(r), 4) for r in ratios]
+    return scores, series
+
+
+def evaluate_predictor(
+    predictor: Predictor,
+    data: str | Path | EvalData,
+    *,
+    k: int = 4,
+    steps: int | None = None,
+    sampler: str | None = None,
+    guidance: float | None = None,
+    use_rgbd: bool = True,
+    inpaint: bool = True,
+    threshold: float = 0.5,
+    seed: int = 0,
+    batch_size: int = 8,
+    max_samples: int | None = None,
+    with_fid: bool = True,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Score the model's voted prediction (vote >= ``threshold``) and the running map.
+
+    The running map's prediction is its observed-occupied voxels. Returns a JSON-ready dict with
+    ``model`` and ``running_map`` score blocks (f1, iou, precision, recall, their ``_unobserved``
+    versions, ``mmd``, ``vp_over_vo_mean``, ``fid`` and ``kid_x1000`` or None), the per-frame
+    v_p / v_o series, the FID/KID availability note and the settings used.
+    """
+    sampler, steps, guidance = predictor.sampling_settings(sampler, steps, guidance)
+    if not isinstance(data, EvalData):
+        data = load_eval_data(data, max_samples)
+    clouds = data.points if (use_rgbd and predictor.conditional) else None
+    n = len(data.gt)
+    predicted = np.empty(data.gt.shape, bool)
+    t0 = time.perf_counter()
+    for start in tqdm(range(0, n, batch_size), disable=not progress, desc="predict-eval"):
+        stop = min(start + batch_size, n)
+        result = predictor.predict(
+            data.local_map[start:stop], rgbd=None if clouds is None else clouds[start:stop], k=k,
+            steps=steps, guidance=guidance, sampler=sampler, seed=seed + start, inpaint=inpaint,
+        )  # fmt: skip
+        predicted[start:stop] = result.vote >= threshold
+    seconds = (time.perf_counter() - t0) / n
+    running = data.local_map == 1
+    model_scores, model_series = _summary(predicted, data, with_fid)
+    map_scores, map_series = _summary(running, data, with_fid)
+    note = fid_kid_status() if with_fid else {"available": False, "reason": "with_fid=False"}
+    return {
+        "n_frames": n,
+        "settings": {
+            "k": k,
+            "sampler": sampler,
+            "steps": steps,
+            "guidance": guidance,
+            "rgbd": clouds is not None,
+            "inpaint": inpaint,
+            "threshold": threshold,
+            "seed": seed,
+            "preset": predictor.config.name,
+        },
+        "model": model_scores,
+        "running_map": map_scores,
+        "fid_kid": note,
+        "vp_over_vo": {"model": model_series, "running_map": map_series},
+        "seconds_per_map": round(seconds, 4),
+        "checkpoint_metadata": predictor.metadata,
+    }

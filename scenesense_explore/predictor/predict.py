@@ -1,0 +1,243 @@
+"""The public ``Predictor``: local map (+ optional RGB-D points) in, K voted samples out."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from scenesense_explore.predictor.checkpoint import load_checkpoint
+from scenesense_explore.predictor.config import DEFAULT_STEPS, GRID_SHAPE, SAMPLERS, PredictorConfig
+from scenesense_explore.predictor.encoder import subsample_points
+from scenesense_explore.predictor.model import (
+    OccupancyDenoiser,
+    build_model,
+    count_parameters,
+    from_model_layout,
+    to_model_layout,
+)
+from scenesense_explore.predictor.sampling import sample_occupancy
+
+DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights"
+
+PointsInput = np.ndarray | Sequence[np.ndarray | None] | None
+
+
+@dataclass
+class Prediction:
+    """K sampled completions of a local map and their per-voxel vote.
+
+    ``vote``: float32 (40, 40, 23), the fraction of the K samples occupied at each voxel (the
+    planner's occupancy probability); ``samples``: bool (K, 40, 40, 23). For a batch of N maps
+    both gain a leading N axis. Observed voxels equal the observation in both.
+    """
+
+    vote: np.ndarray
+    samples: np.ndarray
+
+
+def pick_device(device: str | torch.device | None = None) -> torch.device:
+    """``device`` if given, else CUDA when available, else the CPU."""
+    if device is not None:
+        return torch.device(device)
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def check_local_maps(local_map: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Validate one (40, 40, 23) or (N, 40, 40, 23) int8 map(s); returns (batch, single)."""
+    if not isinstance(local_map, np.ndarray):
+        raise ValueError(f"local_map must be a numpy array, not {type(local_map).__name__}")
+    single = local_map.ndim == 3
+    if local_map.shape[-3:] != GRID_SHAPE or local_map.ndim not in (3, 4):
+        raise ValueError(
+            f"local_map must have shape {GRID_SHAPE} or (N, *{GRID_SHAPE}), got {local_map.shape}"
+        )
+    if local_map.dtype != np.int8:
+        raise ValueError(
+            f"local_map must be int8 (-1 unknown, 0 free, 1 occupied), got {local_map.dtype}"
+        )
+    if local_map.size and (local_map.min() < -1 or local_map.max() > 1):
+        bad = np.unique(local_map[(local_map < -1) | (local_map > 1)])[:5]
+        raise ValueError(f"local_map values must be -1, 0 or 1; found {bad.tolist()}")
+    batch = local_map[None] if single else local_map
+    if len(batch) == 0:
+        raise ValueError("local_map batch is empty")
+    return batch, single
+
+
+def check_points(points: np.ndarray, what: str = "rgbd") -> np.ndarray:
+    """Validate a (P, 6) xyz+rgb cloud: finite numbers; returns it as float32."""
+    if not isinstance(points, np.ndarray) or points.ndim != 2 or points.shape[1] != 6:
+        shape = getattr(points, "shape", None)
+        raise ValueError(f"{what} must be a (P, 6) array of xyz (m) and rgb in [0, 1], got {shape}")
+    if not np.issubdtype(points.dtype, np.number):
+        raise ValueError(f"{what} must be numeric, got {points.dtype}")
+    points = points.astype(np.float32, copy=False)
+    if not np.isfinite(points).all():
+        raise ValueError(f"{what} contains NaN or infinite values")
+    return points
+
+
+class Predictor:
+    """A loaded denoiser that completes local occupancy maps by inpainting."""
+
+    def __init__(
+        self,
+        model: OccupancyDenoiser,
+        metadata: dict[str, Any] | None = None,
+        device: str | torch.device | None = None,
+    ) -> None:
+        self.device = pick_device(device)
+        self.model = model.to(self.device).eval()
+        if self.device.type == "cpu":
+            # oneDNN convolutions prefer NHWC (measured: a few per cent per lean prediction).
+            self.model.to(memory_format=torch.channels_last)
+        self.config: PredictorConfig = model.config
+        self.metadata = metadata or {}
+
+    @classmethod
+    def load(
+        cls, path: str | Path | None = None, device: str | torch.device | None = None
+    ) -> Predictor:
+        """Load a checkpoint directory; ``None`` means the default shipped in the package."""
+        if path is None:
+            if not (DEFAULT_WEIGHTS / "config.json").is_file():
+                raise FileNotFoundError(
+                    f"no default predictor checkpoint at {DEFAULT_WEIGHTS} yet: train one with "
+                    "scenesense_explore.predictor.train(data_dir, 'lean', out_dir, ...) "
+                    "(`scenesense-explore train --preset lean`) and copy out_dir/model/ there, "
+                    "or pass the path of a checkpoint directory"
+                )
+            path = DEFAULT_WEIGHTS
+        model, _, metadata = load_checkpoint(path)
+        return cls(model, metadata, device)
+
+    @classmethod
+    def from_config(
+        cls, config: PredictorConfig, seed: int = 0, device: str | torch.device | None = None
+    ) -> Predictor:
+        """An untrained predictor with seeded random weights (for timing and tests)."""
+        return cls(build_model(config, seed=seed), {"untrained": True}, device)
+
+    @property
+    def conditional(self) -> bool:
+        """Whether :meth:`predict` can use an RGB-D point cloud."""
+        return self.config.conditional
+
+    @property
+    def num_parameters(self) -> int:
+        """Trainable parameters of the denoiser (and encoder)."""
+        return count_parameters(self.model)
+
+    def sampling_settings(
+        self, sampler: str | None = None, steps: int | None = None, guidance: float | None = None
+    ) -> tuple[str, int, float]:
+        """The (sampler, steps, guidance) a prediction will use, defaults filled in and checked."""
+        sampler = sampler or self.config.sampler
+        if sampler not in SAMPLERS:
+            raise ValueError(f"unknown sampler {sampler!r}; choose from {SAMPLERS}")
+        if steps is None:
+            steps = self.config.steps if sampler == self.config.sampler else DEFAULT_STEPS[sampler]
+        max_steps = self.config.schedule.num_train_timesteps
+        if (
+            isinstance(steps, bool)
+            or not isinstance(steps, (int, np.integer))
+            or not 1 <= steps <= max_steps
+        ):
+            raise ValueError(f"steps must be an integer in [1, {max_steps}], got {steps!r}")
+        guidance = self.config.guidance if guidance is None else float(guidance)
+        if not math.isfinite(guidance) or guidance < 0:
+            raise ValueError(f"guidance must be a finite number >= 0, got {guidance}")
+        return sampler, int(steps), guidance
+
+    def predict(
+        self,
+        local_map: np.ndarray,
+        rgbd: PointsInput = None,
+        k: int = 4,
+        steps: int | None = None,
+        guidance: float | None = None,
+        sampler: str | None = None,
+        seed: int | None = None,
+        inpaint: bool = True,
+    ) -> Prediction:
+        """Draw ``k`` completions of ``local_map`` in one batch and vote them.
+
+        ``local_map``: int8 (40, 40, 23) or (N, 40, 40, 23), -1 unknown / 0 free / 1 occupied.
+        ``rgbd``: a (P, 6) crop-frame cloud (xyz metres, rgb in [0, 1]) for one map; for a batch,
+        an (N, P, 6) array or a list of N clouds (``None`` or empty rows: no conditioning).
+        ``steps``/``guidance``/``sampler`` default to the checkpoint's config. ``seed`` makes the
+        result deterministic. ``inpaint=False`` exists only for the paper's ablation.
+        """
+        maps, single = check_local_maps(local_map)
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise ValueError(f"k must be an integer >= 1, got {k!r}")
+        sampler, steps, guidance = self.sampling_settings(sampler, steps, guidance)
+        clouds = self._clouds(rgbd, len(maps), single)
+
+        generator = torch.Generator(self.device)
+        if seed is None:
+            generator.seed()
+        else:
+            generator.manual_seed(int(seed))
+        observed = torch.from_numpy(np.ascontiguousarray(to_model_layout(maps))).to(self.device)
+        observed = observed.repeat_interleave(k, dim=0)
+        tokens = None
+        if clouds is not None:
+            tokens = self._encode(clouds, seed, generator).repeat_interleave(k, dim=0)
+        x = sample_occupancy(
+            self.model, observed, sampler=sampler, steps=steps, generator=generator,
+            tokens=tokens, guidance=guidance, inpaint=inpaint,
+        )  # fmt: skip
+        samples = from_model_layout((x > 0).cpu().numpy()).reshape(len(maps), k, *GRID_SHAPE)
+        vote = samples.mean(axis=1, dtype=np.float32)
+        if single:
+            return Prediction(vote=vote[0], samples=samples[0])
+        return Prediction(vote=vote, samples=samples)
+
+    def _clouds(self, rgbd: PointsInput, n: int, single: bool) -> list[np.ndarray | None] | None:
+        """Validated per-map clouds, or None when there is nothing to condition on."""
+        if rgbd is None:
+            return None
+        if not self.conditional:
+            raise ValueError(
+                f"this predictor ({self.config.name}) is unconditional: pass rgbd=None "
+                "(check Predictor.conditional)"
+            )
+        if single:
+            clouds: list = [rgbd]
+        elif isinstance(rgbd, np.ndarray):
+            if rgbd.ndim != 3:
+                raise ValueError(
+                    f"rgbd for a batch of {n} maps must be (N, P, 6), got {rgbd.shape}"
+                )
+            clouds = list(rgbd)
+        else:
+            clouds = list(rgbd)
+        if len(clouds) != n:
+            raise ValueError(f"got {len(clouds)} point clouds for {n} local maps")
+        return [None if c is None else check_points(c, "rgbd") for c in clouds]
+
+    def _encode(
+        self, clouds: list[np.ndarray | None], seed: int | None, generator: torch.Generator
+    ) -> torch.Tensor:
+        """Tokens for each cloud; missing or empty clouds get the null token."""
+        enc = self.config.encoder
+        assert enc is not None
+        rng = np.random.default_rng(seed)
+        filled = [c is not None and len(c) > 0 for c in clouds]
+        rows = [
+            subsample_points(c, enc.num_points, rng)
+            if ok
+            else np.zeros((enc.num_points, 6), np.float32)
+            for c, ok in zip(clouds, filled, strict=True)
+        ]
+        points = torch.from_numpy(np.stack(rows)).to(self.device)
+        has = torch.tensor(filled, device=self.device)
+        with torch.inference_mode():
+            return self.model.encode(points, has, generator)

@@ -1,0 +1,103 @@
+"""Schedulers and the one sampling loop: occupancy inpainting with classifier-free guidance.
+
+Values live in [-1, 1]: +1 occupied, -1 free or unknown (x = 2 * occ - 1).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import torch
+from diffusers import DDIMScheduler, DDPMScheduler, DPMSolverMultistepScheduler
+from diffusers.schedulers.scheduling_utils import SchedulerMixin
+
+from scenesense_explore.predictor.config import SAMPLERS, NoiseScheduleConfig
+from scenesense_explore.predictor.model import OccupancyDenoiser
+
+
+class _ClampedDPMSolver(DPMSolverMultistepScheduler):
+    """DPM-Solver++ whose x0 thresholding is a plain clamp to [-1, 1].
+
+    With ``sample_max_value=1`` diffusers' dynamic thresholding always reduces to this clamp, but
+    computes a per-step quantile first (a sort, ~15 % of a lean prediction on the CPU).
+    """
+
+    def _threshold_sample(self, sample: torch.Tensor) -> torch.Tensor:
+        return sample.clamp(-1.0, 1.0)
+
+
+def training_scheduler(schedule: NoiseScheduleConfig) -> DDPMScheduler:
+    """The DDPM schedule used to noise training samples."""
+    return DDPMScheduler(**schedule.scheduler_kwargs())
+
+
+def make_scheduler(schedule: NoiseScheduleConfig, sampler: str) -> SchedulerMixin:
+    """A fresh inference scheduler (they are stateful: one per sampling run)."""
+    kwargs = schedule.scheduler_kwargs()
+    if sampler == "ddpm":
+        return DDPMScheduler(**kwargs)
+    if sampler == "ddim":
+        return DDIMScheduler(**kwargs, timestep_spacing="trailing")
+    if sampler == "dpmsolver++":
+        # Clamping the x0 estimate to [-1, 1] keeps few-step solves inside the data range.
+        return _ClampedDPMSolver(
+            **kwargs, algorithm_type="dpmsolver++", solver_order=2, thresholding=True,
+            sample_max_value=1.0, timestep_spacing="trailing",
+        )  # fmt: skip
+    raise ValueError(f"unknown sampler {sampler!r}; choose from {SAMPLERS}")
+
+
+def _guided_noise(
+    model: OccupancyDenoiser,
+    x: torch.Tensor,
+    t: torch.Tensor,
+    tokens: torch.Tensor | None,
+    guidance: float,
+) -> torch.Tensor:
+    """Noise estimate; with tokens, eps = eps_null + s * (eps_cond - eps_null) in one batch."""
+    if tokens is None or guidance == 0.0:
+        return model(x, t)  # unconditional net, or a conditional one given its null token
+    if guidance == 1.0:
+        return model(x, t, tokens)
+    null = model.null_tokens(len(x), tokens.shape[1])
+    both = model(torch.cat([x, x]), t, torch.cat([tokens, null]))
+    cond, uncond = both.chunk(2)
+    return uncond + guidance * (cond - uncond)
+
+
+@torch.inference_mode()
+def sample_occupancy(
+    model: OccupancyDenoiser,
+    observed: torch.Tensor,
+    *,
+    sampler: str,
+    steps: int,
+    generator: torch.Generator,
+    tokens: torch.Tensor | None = None,
+    guidance: float = 1.0,
+    inpaint: bool = True,
+) -> torch.Tensor:
+    """Sample (B, 23, 40, 40) grids in [-1, 1] given observations in {-1 unknown, 0 free, 1 occ}.
+
+    The paper's occupancy inpainting: before every denoising step, observed-occupied voxels are set
+    to a forward-noised +1 and observed-free voxels to a forward-noised -1 at the current step's
+    noise level; after the last step the clean observed values are written back, so observed space
+    is never changed. ``inpaint=False`` (the paper's ablation only) ignores the observation.
+    """
+    scheduler = make_scheduler(model.config.schedule, sampler)
+    device = observed.device
+    with warnings.catch_warnings():
+        # diffusers' DPM-Solver calls np.array on a tensor, which numpy 2 flags; harmless.
+        warnings.filterwarnings("ignore", "__array__ implementation", DeprecationWarning)
+        scheduler.set_timesteps(steps, device=device)
+    known = observed >= 0
+    clean = torch.where(observed == 1, 1.0, -1.0)
+    shape, batch = observed.shape, observed.shape[0]
+    x = torch.randn(shape, generator=generator, device=device) * scheduler.init_noise_sigma
+    for t in scheduler.timesteps:
+        if inpaint:
+            noise = torch.randn(shape, generator=generator, device=device)
+            x = torch.where(known, scheduler.add_noise(clean, noise, t.expand(batch)), x)
+        eps = _guided_noise(model, scheduler.scale_model_input(x, t), t, tokens, guidance)
+        x = scheduler.step(eps, t, x, generator=generator).prev_sample
+    return torch.where(known, clean, x) if inpaint else x
