@@ -125,6 +125,34 @@ def _table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def cmd_datagen(args: argparse.Namespace) -> int:
+    """Record predictor training data by exploring the houses of a split."""
+    from scenesense_explore.planners.datagen import DatagenConfig, generate
+
+    cfg = DatagenConfig(split=args.split, houses=args.houses, episode_time_s=args.episode_time,
+                        record_every_s=args.record_every, seed=args.seed)  # fmt: skip
+    paths = generate(cfg, Path(args.out))
+    print(f"{len(paths)} shards in {args.out}")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """Train the occupancy diffusion model on datagen shards."""
+    import shlex
+
+    from scenesense_explore.predictor.training import train
+
+    result = train(
+        args.data, args.preset, args.out, steps=args.steps, batch_size=args.batch_size,
+        lr=args.lr, warmup=args.warmup, seed=args.seed, device=args.device,
+        resume=not args.no_resume, checkpoint_every=args.checkpoint_every,
+        conditioning=args.conditioning,
+        metadata={"command": "scenesense-explore " + shlex.join(sys.argv[1:])},
+    )  # fmt: skip
+    print(result)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="scenesense-explore",
@@ -166,6 +194,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--coverage-target", type=float, default=0.95)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_explore)
+
+    p = sub.add_parser("datagen", help="record predictor training data from explored houses")
+    p.add_argument("--split", choices=["train", "val", "test"], default="train")
+    p.add_argument("--houses", type=int, default=24, help="number of houses of the split")
+    p.add_argument("--episode-time", type=float, default=150.0, help="simulated s per house")
+    p.add_argument("--record-every", type=float, default=1.0, help="simulated s per sample")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True)
+    p.set_defaults(func=cmd_datagen)
+
+    p = sub.add_parser("train", help="train the occupancy diffusion model")
+    p.add_argument("--data", type=Path, required=True, help="folder of datagen shards")
+    p.add_argument("--preset", choices=["lean", "paper"], default="lean")
+    p.add_argument("--conditioning", action=argparse.BooleanOptionalAction, default=None,
+                   help="RGB-D conditioning (default: the preset's)")  # fmt: skip
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--steps", type=int, default=20_000)
+    p.add_argument("--batch-size", type=int, default=16)
+    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--warmup", type=int, default=500)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default=None, help="cpu or cuda (default: cuda if available)")
+    p.add_argument("--checkpoint-every", type=int, default=500)
+    p.add_argument("--no-resume", action="store_true", help="start over, deleting checkpoints")
+    p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("demo", help="run the main job on the default test house")
     p.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder")

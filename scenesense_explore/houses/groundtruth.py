@@ -59,6 +59,20 @@ class GroundTruth:
         supported = self.occupancy[:, :, self.floor_layer]
         return supported & (clearance > robot_radius + self.voxel_size / 2)
 
+    def crop_keys(self, first_key: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
+        """Occupancy of the world voxel keys first_key .. first_key + shape (key = floor(p /
+        voxel_size), the mapping lattice); outside the grid is empty."""
+        key_lo = np.round(self.origin / self.voxel_size).astype(np.int64)
+        a = np.asarray(first_key, dtype=np.int64) - key_lo
+        out = np.zeros(shape, dtype=bool)
+        lo = np.maximum(a, 0)
+        hi = np.minimum(a + np.array(shape), np.array(self.shape))
+        if np.all(hi > lo):
+            src = tuple(slice(s, e) for s, e in zip(lo, hi, strict=True))
+            dst = tuple(slice(s, e) for s, e in zip(lo - a, hi - a, strict=True))
+            out[dst] = self.occupancy[src]
+        return out
+
     def save(self, path: str | Path) -> None:
         np.savez_compressed(
             path, occupancy=self.occupancy, origin=self.origin, voxel_size=self.voxel_size

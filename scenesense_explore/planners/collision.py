@@ -94,9 +94,10 @@ class FclCollisionChecker:
         if objects:
             self._manager.registerObjects(objects)
         self._manager.setup()
-        self._robot = fcl.CollisionObject(
-            fcl.Cylinder(radius, z_range[1] - z_range[0]), fcl.Transform()
-        )
+        # A micrometre off each end: voxels that only touch the cylinder's end faces (the
+        # layer just above the robot's head) do not count as contact.
+        height = z_range[1] - z_range[0] - 2e-6
+        self._robot = fcl.CollisionObject(fcl.Cylinder(radius, height), fcl.Transform())
         self._request = fcl.CollisionRequest(num_max_contacts=1)
         self._position = np.zeros(3)
         self.checks = 0

@@ -3,6 +3,7 @@ explored, the frontiers run out, or time is up; planning compute is charged to s
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -72,9 +73,14 @@ class EpisodeResult:
         return np.column_stack([self.recorder.time_s, pos, self.recorder.coverage])
 
 
-def run_episode(house: int | str | Path | House, config: EpisodeConfig | None = None,
-                progress: bool = False) -> EpisodeResult:  # fmt: skip
-    """Explore one house with the frontier explorer; see ``EpisodeConfig``."""
+def run_episode(
+    house: int | str | Path | House,
+    config: EpisodeConfig | None = None,
+    progress: bool = False,
+    on_step: Callable[[SceneSenseExploreEnv], None] | None = None,
+) -> EpisodeResult:
+    """Explore one house with the frontier explorer; see ``EpisodeConfig``. ``on_step`` is
+    called with the env after every env step (data generation records from it)."""
     cfg = config or EpisodeConfig()
     seeded = seed_ompl(cfg.seed)
     env = SceneSenseExploreEnv(
@@ -98,6 +104,8 @@ def run_episode(house: int | str | Path | House, config: EpisodeConfig | None = 
         )
         explorer.record_pose(env.robot.pose, env.map.voxel_size)
         rec.step(info, env.robot.speed, waiting)
+        if on_step is not None:
+            on_step(env)
         if bar is not None:
             bar.n = min(bar.total, round(info["sim_time_s"], 1))
             bar.set_postfix(coverage=f"{info['coverage']:.0%}", refresh=False)

@@ -16,9 +16,11 @@ PLANNERS: dict[str, Callable] = {
     "InformedRRTstar": og.InformedRRTstar,
     "BITstar": og.BITstar,
     "PRMstar": og.PRMstar,
-    "FMT": og.FMT,
-    "AORRTC": og.AORRTC,
 }
+# PRM* checks for solutions in a second thread. A Python termination condition called from
+# that thread would wait for the GIL that solve() holds, so these planners get OMPL's own
+# timed condition instead: bounded by time, hence not bit-deterministic.
+TIMED_PLANNERS = frozenset({"PRMstar"})
 
 ou.setLogLevel(ou.LogLevel.LOG_WARN)
 _SEEDED: list[int] = []
@@ -41,10 +43,12 @@ def seed_ompl(seed: int) -> bool:
 @dataclass(frozen=True)
 class OmplConfig:
     """Planner choice and budget. ``iterations`` bounds the planner's termination checks,
-    which makes runs deterministic for a seed; ``check_step`` is the motion-check spacing."""
+    which makes runs deterministic for a seed; planners in ``TIMED_PLANNERS`` use
+    ``time_budget_s`` instead. ``check_step`` is the motion-check spacing."""
 
     planner: str = "RRTConnect"
     iterations: int = 4000
+    time_budget_s: float = 0.1
     check_step: float = 0.05  # metres
     simplify: bool = True
 
@@ -87,7 +91,10 @@ def plan_path(
         budget[0] += 1
         return budget[0] > config.iterations
 
-    status = setup.solve(ob.PlannerTerminationCondition(exhausted))
+    if config.planner in TIMED_PLANNERS:
+        status = setup.solve(ob.timedPlannerTerminationCondition(config.time_budget_s))
+    else:
+        status = setup.solve(ob.PlannerTerminationCondition(exhausted))
     if not setup.haveExactSolutionPath() or "Exact" not in str(status):
         return None
     path = setup.getSolutionPath()

@@ -10,15 +10,21 @@ import numpy as np
 
 
 def write_episode(result, out: Path) -> list[Path]:
-    """Write ``metrics.json``, ``trajectory.csv``, ``coverage.png`` and ``run.png``."""
+    """Write ``metrics.json`` (the episode's figures: identical for the same seed under the
+    zero or fixed latency models), ``timing.json`` (wall-clock planning times on this
+    machine), ``trajectory.csv``, ``coverage.png`` and ``run.png``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
+    metrics = {k: v for k, v in result.metrics.items() if not k.startswith("planning_ms")}
+    timing = {k: v for k, v in result.metrics.items() if k.startswith("planning_ms")}
     metrics_path = out / "metrics.json"
-    metrics_path.write_text(json.dumps(result.metrics, indent=2, sort_keys=True))
+    metrics_path.write_text(json.dumps(metrics, indent=2, sort_keys=True))
+    timing_path = out / "timing.json"
+    timing_path.write_text(json.dumps(timing, indent=2, sort_keys=True))
     traj = result.trajectory()
     traj_path = out / "trajectory.csv"
     with traj_path.open("w", newline="") as fh:
@@ -43,4 +49,4 @@ def write_episode(result, out: Path) -> list[Path]:
     plt.close(fig)
     picture_path = out / "run.png"
     plt.imsave(picture_path, result.env.render())
-    return [metrics_path, traj_path, coverage_path, picture_path]
+    return [metrics_path, timing_path, traj_path, coverage_path, picture_path]

@@ -1,0 +1,88 @@
+"""Training data for the predictor: the explorer drives through houses of a split and, once
+per ``record_every_s`` of simulated time, records the local running-map crop, the matching
+ground-truth crop, the RGB-D points in the crop frame and the pose. One shard per house."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from scenesense_explore.houses import seeds_for
+from scenesense_explore.mapping import PAPER_CROP_SHAPE
+from scenesense_explore.planners.episode import EpisodeConfig, LatencyModel, run_episode
+from scenesense_explore.predictor.data import write_shard
+
+
+@dataclass(frozen=True)
+class DatagenConfig:
+    """Seconds of simulated time and counts."""
+
+    split: str = "train"
+    houses: int = 24
+    first_seed: int = 0
+    episode_time_s: float = 150.0
+    record_every_s: float = 1.0
+    points: int = 2048  # RGB-D points kept per sample (random subsample)
+    seed: int = 0
+
+
+def _recorder(cfg: DatagenConfig, rng: np.random.Generator):
+    rows: dict[str, list] = {"local_map": [], "gt": [], "points": [], "pose": []}
+    next_time = [0.0]
+
+    def on_step(env) -> None:
+        if env.sim_time + 1e-9 < next_time[0]:
+            return
+        next_time[0] += cfg.record_every_s
+        pose = env.robot.pose
+        crop = env.map.crop(pose[:2], PAPER_CROP_SHAPE)
+        origin = env.map.crop_origin(pose[:2], PAPER_CROP_SHAPE)
+        first_key = np.round(origin / env.map.voxel_size).astype(np.int64)
+        gt = env.house.ground_truth.crop_keys(first_key, PAPER_CROP_SHAPE)
+        xyz, rgb = env.frame.points()
+        local = xyz - origin
+        extent = np.array(PAPER_CROP_SHAPE) * env.map.voxel_size
+        keep = np.all((local >= 0) & (local < extent), axis=1)
+        pts = np.concatenate([local[keep], rgb[keep]], axis=1).astype(np.float32)
+        if len(pts) == 0:
+            pts = np.zeros((1, 6), np.float32)
+        pick = rng.choice(len(pts), size=cfg.points, replace=len(pts) < cfg.points)
+        rows["local_map"].append(crop)
+        rows["gt"].append(gt)
+        rows["points"].append(pts[pick])
+        rows["pose"].append(pose.astype(np.float32))
+
+    return rows, on_step
+
+
+def generate(cfg: DatagenConfig, out: Path, progress: bool = True) -> list[Path]:
+    """Write one shard per house to ``out`` (skipping shards already there) and an index."""
+    from tqdm import tqdm
+
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = seeds_for(cfg.split, cfg.houses, start=cfg.first_seed)
+    written = []
+    for seed in tqdm(seeds, desc=f"datagen {cfg.split}", unit="house", disable=not progress):
+        path = out / f"{cfg.split}_house{seed:05d}.npz"
+        if path.exists():
+            written.append(path)
+            continue
+        rng = np.random.default_rng([cfg.seed, seed])
+        rows, on_step = _recorder(cfg, rng)
+        episode = EpisodeConfig(seed=cfg.seed + seed, latency=LatencyModel("zero"),
+                                time_limit_s=cfg.episode_time_s, coverage_target=1.0)  # fmt: skip
+        run_episode(seed, episode, on_step=on_step)
+        tmp = path.with_suffix(".tmp.npz")
+        write_shard(tmp, np.stack(rows["local_map"]), np.stack(rows["gt"]),
+                    np.stack(rows["points"]))  # fmt: skip
+        with np.load(tmp) as data:
+            arrays = dict(data)
+        np.savez_compressed(tmp, pose=np.stack(rows["pose"]), **arrays)
+        tmp.replace(path)
+        written.append(path)
+    index = {"config": cfg.__dict__, "shards": [p.name for p in written]}
+    (out / "index.json").write_text(json.dumps(index, indent=2))
+    return written

@@ -1,0 +1,233 @@
+import itertools
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import assume, given
+from hypothesis import strategies as st
+
+from scenesense_explore.mapping import FREE, OCCUPIED, UNKNOWN
+from scenesense_explore.metrics import EpisodeRecorder
+from scenesense_explore.planners import (
+    PLANNERS,
+    EpisodeConfig,
+    ExplorerConfig,
+    FclCollisionChecker,
+    LatencyModel,
+    OmplConfig,
+    plan_path,
+    run_episode,
+)
+from scenesense_explore.planners.collision import BandGrid, obstacle_voxels
+from scenesense_explore.planners.frontiers import cluster_frontiers, frontier_mask
+
+V = 0.1
+
+
+def exact_free(obstacles, key_lo, x, y, radius, z0, z1):
+    """Exact: a vertical cylinder is clear iff no voxel box overlaps it in z and comes closer
+    than ``radius`` in the plane."""
+    for i, j, k in np.argwhere(obstacles):
+        lo = (np.array([i, j, k]) + key_lo) * V
+        hi = lo + V
+        if hi[2] <= z0 or lo[2] >= z1:
+            continue
+        dx = max(lo[0] - x, 0.0, x - hi[0])
+        dy = max(lo[1] - y, 0.0, y - hi[1])
+        if np.hypot(dx, dy) < radius:
+            return False
+    return True
+
+
+def nearest_gap(obstacles, key_lo, x, y, radius, z0, z1):
+    gaps = []
+    for i, j, k in np.argwhere(obstacles):
+        lo = (np.array([i, j, k]) + key_lo) * V
+        hi = lo + V
+        if hi[2] <= z0 or lo[2] >= z1:
+            continue
+        dx = max(lo[0] - x, 0.0, x - hi[0])
+        dy = max(lo[1] - y, 0.0, y - hi[1])
+        gaps.append(abs(np.hypot(dx, dy) - radius))
+    return min(gaps, default=1.0)
+
+
+@given(
+    st.integers(0, 2**31 - 1),
+    st.floats(0.0, 1.6),
+    st.floats(0.0, 1.6),
+    st.floats(0.1, 0.4),
+)
+def test_fcl_check_agrees_with_exact_geometry(seed, x, y, radius):
+    rng = np.random.default_rng(seed)
+    obstacles = rng.random((16, 16, 12)) < 0.03
+    key_lo = np.array([0, 0, 0])
+    z0, z1 = 0.05, rng.choice([0.5, 1.0])
+    assume(nearest_gap(obstacles, key_lo, x, y, radius, z0, z1) > 1e-4)
+    checker = FclCollisionChecker(obstacles, key_lo, V, radius, (z0, z1))
+    assert checker.is_free(x, y) == exact_free(obstacles, key_lo, x, y, radius, z0, z1)
+
+
+def test_robot_fits_under_a_table_only_if_low_enough():
+    obstacles = np.zeros((20, 20, 12), bool)
+    obstacles[5:15, 5:15, 7] = True  # a table top at 0.7-0.8 m
+    key_lo = np.zeros(3, int)
+    tall = FclCollisionChecker(obstacles, key_lo, V, 0.2, (0.05, 1.0))
+    short = FclCollisionChecker(obstacles, key_lo, V, 0.2, (0.05, 0.6))
+    assert not tall.is_free(1.0, 1.0)
+    assert short.is_free(1.0, 1.0)
+
+
+def grid_from(states):
+    return BandGrid(np.asarray(states, np.int8), np.array([0, 0, 0]), V)
+
+
+def test_frontiers_of_a_known_map():
+    states = np.full((12, 10, 3), UNKNOWN, np.int8)
+    states[2:7, 2:8] = FREE  # an observed free room, 5 x 6 columns
+    states[2:7, 2, 1] = OCCUPIED  # its south edge holds a wall
+    mask = frontier_mask(states)
+    expected = np.zeros((12, 10), bool)
+    expected[2, 3:8] = expected[6, 3:8] = True  # west and east edges
+    expected[2:7, 7] = True  # north edge
+    np.testing.assert_array_equal(mask, expected)
+    clusters = cluster_frontiers(grid_from(states), states, min_size=3)
+    assert len(clusters) == 1 and clusters[0].size == expected.sum()
+    assert cluster_frontiers(grid_from(states), states, min_size=100) == []
+
+
+def test_conservative_blocks_unknown_columns_optimistic_does_not():
+    states = np.full((6, 6, 4), UNKNOWN, np.int8)
+    states[:3] = FREE
+    states[1, 1, 2] = OCCUPIED
+    cons = obstacle_voxels(states, "conservative")
+    opt = obstacle_voxels(states, "optimistic")
+    assert cons[4:].all() and not cons[:3].any(axis=2)[0, 0]
+    assert opt.sum() == 1 and opt[1, 1, 2]
+    with pytest.raises(ValueError):
+        obstacle_voxels(states, "reckless")
+
+
+def wall_world():
+    obstacles = np.zeros((60, 40, 10), bool)
+    obstacles[28:32, 0:30] = True  # a wall with a gap at the top
+    return obstacles, np.array([0, 0, 0])
+
+
+@pytest.mark.parametrize("name", ["RRTConnect", "RRTstar", "InformedRRTstar", "BITstar", "PRMstar"])
+def test_planned_paths_never_cross_an_occupied_voxel(name):
+    obstacles, key_lo = wall_world()
+    checker = FclCollisionChecker(obstacles, key_lo, V, 0.25, (0.05, 1.0))
+    bounds = np.array([[0.0, 0.0], [6.0, 4.0]])
+    path = plan_path(checker.is_free, np.array([1.0, 1.0]), np.array([5.0, 1.0]), bounds,
+                     OmplConfig(planner=name, iterations=3000))  # fmt: skip
+    assert path is not None
+    np.testing.assert_allclose(path[0], [1, 1]) and np.testing.assert_allclose(path[-1], [5, 1])
+    dense = np.concatenate([np.linspace(a, b, 60) for a, b in itertools.pairwise(path)])
+    for x, y in dense:
+        assert exact_free(obstacles, key_lo, x, y, 0.25 - 1e-3, 0.05, 1.0)
+    assert max(p[1] for p in path) > 2.9, "the path goes round through the gap"
+
+
+def test_unreachable_goal_gives_no_path():
+    obstacles = np.zeros((60, 40, 10), bool)
+    obstacles[28:32, :] = True  # a wall with no gap
+    checker = FclCollisionChecker(obstacles, np.zeros(3, int), V, 0.25, (0.05, 1.0))
+    bounds = np.array([[0.0, 0.0], [6.0, 4.0]])
+    cfg = OmplConfig(iterations=500)
+    assert (
+        plan_path(checker.is_free, np.array([1.0, 1.0]), np.array([5.0, 1.0]), bounds, cfg) is None
+    )
+
+
+def test_unknown_planner_name_is_rejected():
+    with pytest.raises(ValueError, match="unknown planner"):
+        OmplConfig(planner="Dijkstra")
+    assert {"RRTConnect", "RRTstar", "InformedRRTstar", "BITstar", "PRMstar"} <= set(PLANNERS)
+
+
+def test_metrics_of_a_scripted_trajectory_are_exact():
+    rec = EpisodeRecorder(max_speed=1.0)
+    speeds = [0.0, 0.5, 0.5, 0.05, 0.0, 0.5, 0.5, 0.5, 0.0, 0.0]
+    waiting = [False, False, False, True, True, False, False, False, True, True]
+    coverage = [0.1, 0.3, 0.5, 0.5, 0.5, 0.7, 0.85, 0.9, 0.9, 0.9]
+    for i in range(10):
+        info = {
+            "sim_time_s": 0.1 * i,
+            "coverage": coverage[i],
+            "floor_area_m2": 10 * coverage[i],
+            "pose": (0.05 * i, 0.0, 0.0),
+            "collisions": i // 5,
+            "collision_time_s": 0.02 * i,
+        }
+        rec.step(info, speeds[i], waiting[i])  # fmt: skip
+    rec.plan(0.0, 0.010, 0.010, "ok", "start")
+    rec.plan(0.3, 0.030, 0.030, "no_path", "path_invalid")
+    m = rec.summary()
+    assert m["time_to_50_s"] == pytest.approx(0.2) and m["time_to_80_s"] == pytest.approx(0.6)
+    assert m["time_to_90_s"] == pytest.approx(0.7)
+    assert m["distance_to_90_m"] == pytest.approx(0.35)
+    assert m["path_length_m"] == pytest.approx(0.45)
+    assert m["pauses"] == 2 and m["pause_time_s"] == pytest.approx(0.4)
+    assert m["longest_pause_s"] == pytest.approx(0.2)
+    assert m["stop_and_go"] == 2
+    assert m["collisions"] == 1 and m["collision_time_s"] == pytest.approx(0.18)
+    assert m["replans"] == 1 and m["replan_reasons"] == {"path_invalid": 1}
+    assert m["plan_failures"] == 1 and m["planning_ms_median"] == pytest.approx(20.0)
+
+
+def test_latency_models():
+    assert LatencyModel("zero").charge(0.3) == 0.0
+    assert LatencyModel("measured").charge(0.3) == 0.3
+    assert LatencyModel("fixed", 0.5).charge(0.3) == 0.5
+    with pytest.raises(ValueError):
+        LatencyModel("random")
+
+
+def test_episode_ends_with_a_reason_in_a_closed_room(tmp_path):
+    from scenesense_explore.houses import Box, boxes_to_mesh, export_mesh
+
+    room = [Box((-2, -2, -0.1), (2, 2, 0.0)), Box((-2, -2, 2.5), (2, 2, 2.6)),
+            Box((-2, -2, 0), (-1.8, 2, 2.5)), Box((1.8, -2, 0), (2, 2, 2.5)),
+            Box((-1.8, -2, 0), (1.8, -1.8, 2.5)), Box((-1.8, 1.8, 0), (1.8, 2, 2.5))]  # fmt: skip
+    path = export_mesh(boxes_to_mesh(room), tmp_path / "room.ply")
+    cfg = EpisodeConfig(latency=LatencyModel("zero"), time_limit_s=60, coverage_target=1.0)
+    result = run_episode(str(path), cfg)
+    assert result.end_reason == "frontiers exhausted"
+    assert result.metrics["coverage_final"] > 0.9 and result.metrics["collisions"] == 0
+
+
+def run_cli(tmp_path, name):
+    out = tmp_path / name
+    cmd = [sys.executable, "-m", "scenesense_explore.cli", "explore", "--house", "9",
+           "--seed", "3", "--latency", "fixed", "--latency-s", "0.05", "--time-limit", "25",
+           "--out", str(out), "--quiet"]  # fmt: skip
+    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    return json.loads((out / "metrics.json").read_text()), out
+
+
+def test_same_seed_gives_the_same_metrics_json(tmp_path):
+    a, out = run_cli(tmp_path, "a")
+    b, _ = run_cli(tmp_path, "b")
+    assert (tmp_path / "a" / "metrics.json").read_bytes() == (
+        tmp_path / "b" / "metrics.json"
+    ).read_bytes()
+    assert a["path_length_m"] > 1.0
+    for key in ("coverage_final", "time_to_90_s", "pauses", "pause_time_s", "collisions",
+                "path_length_m", "latency_model"):  # fmt: skip
+        assert key in a
+    assert "planning_ms_median" in json.loads((out / "timing.json").read_text())
+    for name in ("trajectory.csv", "coverage.png", "run.png"):
+        assert (out / name).stat().st_size > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("policy", ["conservative", "optimistic"])
+def test_baselines_explore_a_test_house(policy):
+    cfg = EpisodeConfig(explorer=ExplorerConfig(policy=policy), latency=LatencyModel("zero"))
+    m = run_episode(9, cfg).metrics
+    assert m["coverage_final"] >= 0.9 and m["time_to_90_s"] is not None
+    if policy == "conservative":
+        assert m["collisions"] == 0
