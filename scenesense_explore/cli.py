@@ -153,6 +153,44 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_predict_eval(args: argparse.Namespace) -> int:
+    """Compare the predictor with the running map on recorded test-house trajectories."""
+    from scenesense_explore.predictor import Predictor
+    from scenesense_explore.predictor.evaluation import evaluate_predictor
+    from scenesense_explore.predictor.report import save_eval_plot
+
+    predictor = Predictor.load(args.checkpoint)
+    data = args.data or Path("runs/data") / args.split
+    result = evaluate_predictor(predictor, data, k=args.k, steps=args.steps, seed=args.seed,
+                                max_samples=args.max_samples)  # fmt: skip
+    result["split"] = args.split
+    result["data"] = str(data)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "eval.json").write_text(json.dumps(result, indent=2))
+    save_eval_plot(result, out / "eval.png")
+    rows = ["f1", "iou", "precision", "recall", "f1_unobserved", "iou_unobserved", "mmd"]
+    print(f"{'metric':16s} {'model':>9s} {'running map':>12s}")
+    for key in rows:
+        print(f"{key:16s} {result['model'][key]:9.4f} {result['running_map'][key]:12.4f}")
+    print(f"FID/KID: {result['fid_kid']}")
+    print(f"wrote {out / 'eval.json'} and {out / 'eval.png'}")
+    return 0
+
+
+def cmd_predict_ablation(args: argparse.Namespace) -> int:
+    """The paper's ablations on one test house: steps, guidance, conditioning/inpainting."""
+    from scenesense_explore.predictor import Predictor
+    from scenesense_explore.predictor.report import run_ablation
+
+    predictor = Predictor.load(args.checkpoint)
+    data = args.data or Path("runs/data") / "test"
+    table = run_ablation(predictor, data, Path(args.out), house=args.house,
+                         max_samples=args.max_samples, seed=args.seed)  # fmt: skip
+    print(table)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="scenesense-explore",
@@ -219,6 +257,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint-every", type=int, default=500)
     p.add_argument("--no-resume", action="store_true", help="start over, deleting checkpoints")
     p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("predict-eval", help="score the predictor against the running map")
+    p.add_argument("--split", choices=["val", "test"], default="test")
+    p.add_argument("--data", type=Path, default=None, help="shards (default runs/data/SPLIT)")
+    p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped model")
+    p.add_argument("--k", type=int, default=4, help="samples voted per prediction")
+    p.add_argument("--steps", type=int, default=None, help="sampler steps (default: preset's)")
+    p.add_argument("--max-samples", type=int, default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=Path("experiments/results/predictor"))
+    p.set_defaults(func=cmd_predict_eval)
+
+    p = sub.add_parser("predict-ablation", help="the paper's three ablations on one test house")
+    p.add_argument("--data", type=Path, default=None, help="test shards (default runs/data/test)")
+    p.add_argument("--house", default=None, help="shard file name (default: the first)")
+    p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped model")
+    p.add_argument("--max-samples", type=int, default=48)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=Path("experiments/results/predictor"))
+    p.set_defaults(func=cmd_predict_ablation)
 
     p = sub.add_parser("demo", help="run the main job on the default test house")
     p.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder")

@@ -7,6 +7,7 @@ floor and ceiling are left out, so every contact is one with a wall or furniture
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -129,21 +130,22 @@ class Robot:
         """Track a body-frame velocity command for ``duration`` seconds; returns the seconds
         spent in contact with the house and the number of contacts that began."""
         cfg = self.config
-        target = np.array(
-            [np.clip(linear, -cfg.max_speed, cfg.max_speed),
-             np.clip(angular, -cfg.max_turn_rate, cfg.max_turn_rate)]
-        )  # fmt: skip
-        limits = np.array([cfg.max_accel, cfg.max_turn_accel]) * cfg.physics_dt
+        v_goal = min(max(float(linear), -cfg.max_speed), cfg.max_speed)
+        w_goal = min(max(float(angular), -cfg.max_turn_rate), cfg.max_turn_rate)
+        dv, dw = cfg.max_accel * cfg.physics_dt, cfg.max_turn_accel * cfg.physics_dt
+        v, w = float(self.command[0]), float(self.command[1])
+        qpos, ctrl = self.data.qpos, self.data.ctrl
         contact_s, onsets = 0.0, 0
         for _ in range(max(1, round(duration / cfg.physics_dt))):
-            self.command += np.clip(target - self.command, -limits, limits)
-            yaw = self.data.qpos[2]
-            v, w = self.command
-            self.data.ctrl[:] = (v * np.cos(yaw), v * np.sin(yaw), w)
+            v += min(max(v_goal - v, -dv), dv)
+            w += min(max(w_goal - w, -dw), dw)
+            yaw = qpos[2]
+            ctrl[0], ctrl[1], ctrl[2] = v * math.cos(yaw), v * math.sin(yaw), w
             mujoco.mj_step(self.model, self.data)
             touching = bool(self.data.ncon) and self.in_contact()
             if touching:
                 contact_s += cfg.physics_dt
                 onsets += not self.touching
             self.touching = touching
+        self.command[:] = (v, w)
         return contact_s, onsets

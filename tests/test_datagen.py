@@ -1,0 +1,34 @@
+import json
+
+import numpy as np
+
+from scenesense_explore.houses import generate_house
+from scenesense_explore.planners.datagen import DatagenConfig, generate
+from scenesense_explore.predictor.data import load_shards
+
+
+def test_ground_truth_crop_is_an_exact_window():
+    gt = generate_house(0).ground_truth
+    key_lo = np.round(gt.origin / gt.voxel_size).astype(int)
+    crop = gt.crop_keys(key_lo + [5, 7, 0], (40, 40, 23))
+    np.testing.assert_array_equal(crop, gt.occupancy[5:45, 7:47, :23])
+    edge = gt.crop_keys(key_lo - [10, 10, 0], (40, 40, 23))
+    assert not edge[:10].any() and not edge[:, :10].any()
+    np.testing.assert_array_equal(edge[10:, 10:], gt.occupancy[:30, :30, :23])
+
+
+def test_datagen_writes_aligned_resumable_shards(tmp_path):
+    cfg = DatagenConfig(split="val", houses=1, episode_time_s=6.0, record_every_s=1.0, points=64)
+    paths = generate(cfg, tmp_path, progress=False)
+    assert len(paths) == 1 and paths[0].name == "val_house00008.npz"
+    with np.load(paths[0]) as shard:
+        local_map, gt = shard["local_map"], shard["gt"]
+        assert shard["points"].shape == (len(local_map), 64, 6) and len(shard["pose"]) == len(gt)
+    assert local_map.shape[1:] == (40, 40, 23) and len(local_map) >= 5
+    # what the running map saw occupied is (almost always) occupied in the ground truth
+    assert gt[local_map == 1].mean() > 0.95 and gt[local_map == 0].mean() < 0.02
+    stamp = paths[0].stat().st_mtime_ns
+    generate(cfg, tmp_path, progress=False)  # resumes: the shard is kept, not rewritten
+    assert paths[0].stat().st_mtime_ns == stamp
+    assert json.loads((tmp_path / "index.json").read_text())["shards"] == [paths[0].name]
+    assert len(load_shards(tmp_path)) == len(gt)
