@@ -2,6 +2,9 @@
 
 Both maps integrate the same sequence of 256 x 256 RGB-D frames rendered in a test house,
 with the same sensor model (hit 0.85, miss 0.4, clamping 0.1 / 0.9, 0.1 m, 6 m range).
+OctoMap is given the same endpoints our map bins: each return moved ``hit_nudge`` (5 mm)
+along its ray, so that surfaces lying exactly on voxel boundaries (floors, ceilings) are
+binned alike by both.
 """
 
 from __future__ import annotations
@@ -68,6 +71,10 @@ def main() -> dict:
     times = {"ours": [], "plain": [], "discretize": []}
     for frame in frames:
         points, _ = frame.points()
+        offset = points - frame.position
+        dist = np.linalg.norm(offset, axis=1, keepdims=True)
+        inside = dist <= map_cfg.max_range
+        points = np.where(inside, points + offset / dist * map_cfg.hit_nudge, points)
         t0 = time.perf_counter()
         ours.integrate(frame)
         times["ours"].append(time.perf_counter() - t0)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -50,7 +51,9 @@ def run_ablation(predictor, data_dir: Path, out: Path, house: str | None = None,
 
     shards = sorted(Path(data_dir).glob("*.npz"))
     shard = Path(data_dir) / house if house else shards[0]
-    data = load_eval_data(_single(shard, out), max_samples)
+    with tempfile.TemporaryDirectory() as folder:  # the loaders read folders of shards
+        (Path(folder) / shard.name).symlink_to(shard.resolve())
+        data = load_eval_data(folder, max_samples)
     rows = []
 
     def score(group: str, value: Any, **kw) -> None:
@@ -96,13 +99,3 @@ def run_ablation(predictor, data_dir: Path, out: Path, house: str | None = None,
     if note:
         lines.append(f"note: {note}")
     return "\n".join(lines)
-
-
-def _single(shard: Path, out: Path) -> Path:
-    """A folder holding only this shard, for the loaders that read folders."""
-    folder = out / "_ablation_house"
-    folder.mkdir(parents=True, exist_ok=True)
-    target = folder / shard.name
-    if not target.exists():
-        target.write_bytes(shard.read_bytes())
-    return folder
