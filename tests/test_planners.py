@@ -26,22 +26,8 @@ from scenesense_explore.planners.frontiers import cluster_frontiers, frontier_ma
 V = 0.1
 
 
-def exact_free(obstacles, key_lo, x, y, radius, z0, z1):
-    """Exact: a vertical cylinder is clear iff no voxel box overlaps it in z and comes closer
-    than ``radius`` in the plane."""
-    for i, j, k in np.argwhere(obstacles):
-        lo = (np.array([i, j, k]) + key_lo) * V
-        hi = lo + V
-        if hi[2] <= z0 or lo[2] >= z1:
-            continue
-        dx = max(lo[0] - x, 0.0, x - hi[0])
-        dy = max(lo[1] - y, 0.0, y - hi[1])
-        if np.hypot(dx, dy) < radius:
-            return False
-    return True
-
-
-def nearest_gap(obstacles, key_lo, x, y, radius, z0, z1):
+def band_gaps(obstacles, key_lo, x, y, z0, z1):
+    """Planar distances from (x, y) to every voxel box that overlaps heights z0..z1."""
     gaps = []
     for i, j, k in np.argwhere(obstacles):
         lo = (np.array([i, j, k]) + key_lo) * V
@@ -50,8 +36,19 @@ def nearest_gap(obstacles, key_lo, x, y, radius, z0, z1):
             continue
         dx = max(lo[0] - x, 0.0, x - hi[0])
         dy = max(lo[1] - y, 0.0, y - hi[1])
-        gaps.append(abs(np.hypot(dx, dy) - radius))
-    return min(gaps, default=1.0)
+        gaps.append(np.hypot(dx, dy))
+    return np.array(gaps)
+
+
+def exact_free(obstacles, key_lo, x, y, radius, z0, z1):
+    """Exact: a vertical cylinder is clear iff no voxel box overlapping it in z comes closer
+    than ``radius`` in the plane."""
+    return bool(np.all(band_gaps(obstacles, key_lo, x, y, z0, z1) >= radius))
+
+
+def nearest_gap(obstacles, key_lo, x, y, radius, z0, z1):
+    gaps = np.abs(band_gaps(obstacles, key_lo, x, y, z0, z1) - radius)
+    return float(gaps.min()) if len(gaps) else 1.0
 
 
 @given(

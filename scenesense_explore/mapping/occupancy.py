@@ -95,6 +95,7 @@ class OccupancyMap:
         self._l_thresh = _logit(c.occupied_threshold)
         self.logodds = np.full((0, 0, 0), np.nan, dtype=np.float32)
         self.lo = np.zeros(3, dtype=np.int64)  # key of logodds[0, 0, 0]
+        self.scans = 0  # scans integrated so far: a version number for caches of the map
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -195,6 +196,7 @@ class OccupancyMap:
             view, marks, free, self._l_hit, self._l_miss, self._l_min, self._l_max, new_idx
         )
         new_keys = new_idx[:new] + kmin
+        self.scans += 1
         return IntegrationStats(len(ends), dropped, int(n_trace), hits, misses, new, new_keys)
 
     def integrate(self, frame: Frame) -> IntegrationStats:

@@ -7,6 +7,7 @@ union) and registered in an fcl dynamic AABB tree; each query moves one fcl cyli
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import fcl
@@ -72,6 +73,16 @@ def obstacle_voxels(band: np.ndarray, policy: str, swept: np.ndarray | None = No
     return obstacles
 
 
+def segment_clear(
+    is_free: Callable[[float, float], bool], a: np.ndarray, b: np.ndarray, step: float = 0.05
+) -> bool:
+    """``is_free`` at every position along a straight segment, sampled every ``step`` metres
+    (both ends included)."""
+    a, b = np.asarray(a[:2], float), np.asarray(b[:2], float)
+    n = max(1, int(np.ceil(np.hypot(*(b - a)) / step)))
+    return all(is_free(*((1 - t) * a + t * b)) for t in np.linspace(0.0, 1.0, n + 1))
+
+
 class FclCollisionChecker:
     """Is a vertical cylinder of ``radius`` spanning heights z0..z1 clear of the obstacle
     voxels? Built from a (nx, ny, nz) obstacle grid whose voxel (0, 0, 0) has key ``key_lo``."""
@@ -114,13 +125,7 @@ class FclCollisionChecker:
         return not data.result.is_collision
 
     def segment_free(self, a: np.ndarray, b: np.ndarray, step: float = 0.05) -> bool:
-        """All cylinder positions along a straight segment (sampled every ``step`` metres)."""
-        n = max(1, int(np.ceil(np.hypot(*(np.asarray(b) - a)[:2]) / step)))
-        for t in np.linspace(0.0, 1.0, n + 1):
-            p = (1 - t) * np.asarray(a[:2]) + t * np.asarray(b[:2])
-            if not self.is_free(p[0], p[1]):
-                return False
-        return True
+        return segment_clear(self.is_free, a, b, step)
 
     def path_free(self, path: np.ndarray, step: float = 0.05) -> bool:
         return all(self.segment_free(a, b, step) for a, b in itertools.pairwise(path))

@@ -16,7 +16,12 @@ from scenesense_explore.planners.collision import (
     band_grid,
     obstacle_voxels,
 )
-from scenesense_explore.planners.frontiers import Frontier, cluster_frontiers, score_frontiers
+from scenesense_explore.planners.frontiers import (
+    Frontier,
+    cluster_frontiers,
+    frontier_mask,
+    score_frontiers,
+)
 from scenesense_explore.planners.ompl_planner import OmplConfig, plan_path
 
 GOAL_RULES = ("utility", "nearest")
@@ -78,6 +83,7 @@ class FrontierExplorer:
         self._blacklist: set[tuple[int, int]] = set()  # frontier columns given up on
         self.checker: FclCollisionChecker | None = None
         self.grid: BandGrid | None = None
+        self._version: tuple | None = None
 
     def record_pose(self, pose: np.ndarray, voxel_size: float) -> None:
         """Mark the columns under the robot's base, widened by its safety margin and half a
@@ -107,20 +113,25 @@ class FrontierExplorer:
         return mask
 
     def update_checker(self, occ_map: OccupancyMap) -> FclCollisionChecker:
-        """Rebuild the band grid and the fcl obstacles from the current map."""
+        """Rebuild the band grid and the fcl obstacles from the current map; reused while
+        neither the map nor the swept and given-up columns have changed since."""
+        version = (id(occ_map), occ_map.scans, len(self._swept), len(self._blacklist))
+        if self.checker is not None and version == self._version:
+            return self.checker
         cfg = self.config
         top = max(cfg.gain_height, cfg.robot_height)
         self.grid = band_grid(occ_map, cfg.floor_clearance, top)
         v = occ_map.voxel_size
-        self._band_layers = int(np.ceil((cfg.robot_height - cfg.floor_clearance) / v))
-        self.band = self.grid.states[:, :, : self._band_layers]
+        band_layers = int(np.ceil((cfg.robot_height - cfg.floor_clearance) / v))
+        self.band = self.grid.states[:, :, :band_layers]
         self.swept = self._mask(self._swept, self.grid)
         self.ignored = self._mask(self._blacklist, self.grid)
-        obstacles = obstacle_voxels(self.band, cfg.policy, self.swept)
+        self.obstacles = obstacle_voxels(self.band, cfg.policy, self.swept)
         self.checker = FclCollisionChecker(
-            obstacles, self.grid.key_lo, v, cfg.check_radius,
+            self.obstacles, self.grid.key_lo, v, cfg.check_radius,
             (cfg.floor_clearance, cfg.robot_height),
         )  # fmt: skip
+        self._version = version
         return self.checker
 
     def path_still_valid(self, occ_map: OccupancyMap, path: np.ndarray) -> bool:
@@ -130,8 +141,6 @@ class FrontierExplorer:
     def frontier_still_open(self, frontier: Frontier, occ_map: OccupancyMap) -> bool:
         """True while at least a fifth of the goal frontier's cells are still frontier in the
         map as of the last ``update_checker``."""
-        from scenesense_explore.planners.frontiers import frontier_mask
-
         if self.grid is None:
             return True
         mask = frontier_mask(self.band, self.swept) & ~self.ignored
@@ -141,8 +150,8 @@ class FrontierExplorer:
 
     def nav_grid(self) -> np.ndarray:
         """Columns where the check cylinder is (approximately) clear: the grid for path costs."""
-        obstacles = obstacle_voxels(self.band, self.config.policy, self.swept).any(axis=2)
-        clearance = ndimage.distance_transform_edt(~obstacles) * self.grid.voxel_size
+        clearance = ndimage.distance_transform_edt(~self.obstacles.any(axis=2))
+        clearance *= self.grid.voxel_size
         return clearance > self.config.check_radius + self.grid.voxel_size / 2
 
     def plan(self, occ_map: OccupancyMap, pose: np.ndarray) -> Plan:

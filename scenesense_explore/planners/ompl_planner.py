@@ -10,6 +10,8 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
+from scenesense_explore.planners.collision import segment_clear
+
 PLANNERS: dict[str, Callable] = {
     "RRTConnect": og.RRTConnect,
     "RRTstar": og.RRTstar,
@@ -108,14 +110,10 @@ def shortcut(path: np.ndarray, is_free: Callable[[float, float], bool], step: fl
     """Deterministic simplification: from each kept waypoint jump to the farthest later one
     reachable in a straight, collision-free line."""
 
-    def clear(a: np.ndarray, b: np.ndarray) -> bool:
-        n = max(1, int(np.ceil(np.hypot(*(b - a)) / step)))
-        return all(is_free(*((1 - t) * a + t * b)) for t in np.linspace(0, 1, n + 1)[1:-1])
-
     out, i = [path[0]], 0
     while i < len(path) - 1:
         j = len(path) - 1
-        while j > i + 1 and not clear(path[i], path[j]):
+        while j > i + 1 and not segment_clear(is_free, path[i], path[j], step):
             j -= 1
         out.append(path[j])
         i = j
