@@ -1,8 +1,9 @@
 """Env steps per second (RGB-D render + map update + physics) against Habitat-sim's figure.
 
 Anchor: Habitat-sim's README reports 2,050 RGB-D frames/s at 128 x 128 in one process on a
-GPU. We measure SceneSenseExplore-v0 on this CPU: one process at 128 and 256 px, and a
-2-env AsyncVectorEnv at 128 px.
+GPU. We measure SceneSenseExplore-v0 on this CPU: one process at 128 and 256 px, a 2-env
+AsyncVectorEnv at 128 px, two independent env processes, and where a 128 px step spends its
+time.
 """
 
 from __future__ import annotations
@@ -40,6 +41,34 @@ def single(resolution: int, steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def breakdown(steps: int) -> dict[str, float]:
+    """Milliseconds per 128 px step spent in each part, the env's own step order replayed."""
+    env = gym.make("SceneSenseExplore-v0", house=HOUSE,
+                   camera=CameraConfig(width=128, height=128)).unwrapped  # fmt: skip
+    env.reset(seed=0)
+    parts = dict.fromkeys(("physics", "ray_cast", "shading", "map_update", "coverage", "crop"), 0.0)
+    cam = env.camera
+    for t in range(steps):
+        t0 = time.perf_counter()
+        env._act(policy(t))
+        t1 = time.perf_counter()
+        x, y, yaw = env.robot.pose
+        frame = cam.render(x, y, yaw)
+        t2 = time.perf_counter()
+        cam._scene.cast_rays(cam._rays_tensor)  # the cast alone, to split rendering in two
+        t3 = time.perf_counter()
+        stats = env.map.integrate(frame)
+        t4 = time.perf_counter()
+        env.coverage.update(stats.new_keys)
+        t5 = time.perf_counter()
+        env.map.crop(env.robot.pose[:2], env.crop_shape)
+        t6 = time.perf_counter()
+        spans = (t1 - t0, t3 - t2, (t2 - t1) - (t3 - t2), t4 - t3, t5 - t4, t6 - t5)
+        for key, dt in zip(parts, spans, strict=True):
+            parts[key] += dt
+    return {key: round(1e3 * v / steps, 3) for key, v in parts.items()}
+
+
 def make(rank: int):
     return lambda: gym.make("SceneSenseExplore-v0", house=HOUSE + 10 * rank,
                             camera=CameraConfig(width=128, height=128))  # fmt: skip
@@ -58,21 +87,40 @@ def vector(steps: int, n: int = 2) -> float:
     return rate
 
 
+def _single_128(rank: int) -> float:
+    return single(128, 1000)
+
+
+def processes(n: int = 2) -> float:
+    """Total steps/s of ``n`` independent env processes (no vector env between them): the
+    throughput left once the AsyncVectorEnv's per-step round trip is taken away."""
+    import multiprocessing
+
+    with multiprocessing.get_context("spawn").Pool(n) as pool:
+        return float(sum(pool.map(_single_128, range(n))))
+
+
 def main() -> dict:
     s128 = single(128, 1500)
     s256 = single(256, 500)
     vec = vector(750)
+    procs = processes()
+    parts = breakdown(500)
     result = {
         "benchmark": "env_steps",
         "steps_per_s_128": round(s128, 1),
         "steps_per_s_256": round(s256, 1),
         "vector_steps_per_s": round(vec, 1),
+        "two_processes_steps_per_s": round(procs, 1),
         "habitat_fps_128": HABITAT_FPS_128,
         "ratio_128_vs_habitat": round(s128 / HABITAT_FPS_128, 3),
         "target_steps_per_s_128": 500,
+        "breakdown_128_ms": parts,
     }
     print(f"128 px: {s128:.0f} steps/s ({s128 / HABITAT_FPS_128:.2f}x Habitat-sim's GPU figure), "
-          f"256 px: {s256:.0f} steps/s, 2-env async: {vec:.0f} steps/s")  # fmt: skip
+          f"256 px: {s256:.0f} steps/s, 2-env async: {vec:.0f} steps/s, "
+          f"2 independent processes: {procs:.0f} steps/s")  # fmt: skip
+    print("128 px step, ms per part: " + ", ".join(f"{k} {v:.2f}" for k, v in parts.items()))
     print(json.dumps(result))
     return result
 

@@ -184,9 +184,15 @@ def cmd_predict_ablation(args: argparse.Namespace) -> int:
     from scenesense_explore.predictor.report import run_ablation
 
     predictor = Predictor.load(args.checkpoint)
+    unconditional = None
+    if predictor.conditional:  # the conditioning "off" row: an inpainting-only model
+        unconditional = Predictor.load(args.unconditional)
+        if unconditional.conditional:
+            raise ValueError(f"--unconditional {args.unconditional} is a conditional model")
     data = args.data or Path("runs/data") / "test"
     table = run_ablation(predictor, data, Path(args.out), house=args.house,
-                         max_samples=args.max_samples, seed=args.seed)  # fmt: skip
+                         max_samples=args.max_samples, seed=args.seed,
+                         unconditional=unconditional)  # fmt: skip
     print(table)
     return 0
 
@@ -273,6 +279,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", type=Path, default=None, help="test shards (default runs/data/test)")
     p.add_argument("--house", default=None, help="shard file name (default: the first)")
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped model")
+    p.add_argument("--unconditional", type=Path, default=None,
+                   help="for a conditional --checkpoint: the inpainting-only model its "
+                   "conditioning-off row compares with (default: the shipped model)")  # fmt: skip
     p.add_argument("--max-samples", type=int, default=48)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("experiments/results/predictor"))

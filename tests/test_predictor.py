@@ -37,6 +37,7 @@ from scenesense_explore.predictor.metrics_eval import (
     vp_over_vo,
 )
 from scenesense_explore.predictor.model import from_model_layout, to_model_layout
+from scenesense_explore.predictor.report import run_ablation
 from scenesense_explore.predictor.sampling import sample_occupancy, training_scheduler
 from scenesense_explore.predictor.training import latest_checkpoint
 
@@ -394,3 +395,31 @@ def test_evaluate_predictor_reports_model_and_running_map(tmp_path, tiny):
             assert isinstance(report[who][key], float)
     assert report["running_map"]["precision"] == 1.0  # the map only claims what it saw
     json.dumps(report)
+
+
+def test_ablation_covers_the_papers_three_ablations(tmp_path, tiny, tiny_cond):
+    _synthetic_shards(tmp_path / "data", n=4)
+    table = run_ablation(tiny_cond, tmp_path / "data", tmp_path / "out", max_samples=2,
+                         unconditional=tiny)  # fmt: skip
+    summary = json.loads((tmp_path / "out" / "ablation.json").read_text())
+    settings_of = {}
+    for row in summary["rows"]:
+        settings_of.setdefault(row["ablation"], []).append(row["setting"])
+        assert 0.0 <= row["f1"] <= 1.0 and row["seconds_per_map"] > 0
+    assert settings_of == {
+        "steps": ["2", "3", "4", "10", "20"],
+        "guidance": ["0.0", "1.0", "3.0", "5.0"],
+        "conditioning": ["rgbd", "no rgbd", "uncond net"],
+        "inpainting": ["on", "off"],
+    }
+    assert "uncond net" in table and "tiny" in summary["note"]
+    assert (tmp_path / "out" / "ablation.png").stat().st_size > 0
+    csv_rows = (tmp_path / "out" / "ablation.csv").read_text().splitlines()
+    assert len(csv_rows) == 1 + len(summary["rows"])
+    # an unconditional model has no guidance or conditioning to ablate, and says so
+    run_ablation(tiny, tmp_path / "data", tmp_path / "plain", max_samples=2)
+    plain = json.loads((tmp_path / "plain" / "ablation.json").read_text())
+    assert {r["ablation"] for r in plain["rows"]} == {"steps", "inpainting"}
+    assert "unconditional" in plain["note"]
+    with pytest.raises(FileNotFoundError, match=r"no \.npz shards"):
+        run_ablation(tiny, tmp_path / "nothing", tmp_path / "x")

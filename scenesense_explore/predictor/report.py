@@ -41,23 +41,31 @@ def save_eval_plot(result: dict[str, Any], path: Path) -> Path:
 
 
 def run_ablation(predictor, data_dir: Path, out: Path, house: str | None = None,
-                 max_samples: int = 48, seed: int = 0) -> str:  # fmt: skip
-    """Denoising steps, guidance scale, and conditioning/inpainting on and off, on one test
-    house. Writes ``ablation.csv``, ``ablation.json`` and ``ablation.png``; returns a table."""
+                 max_samples: int = 48, seed: int = 0, unconditional=None) -> str:  # fmt: skip
+    """The paper's ablations on one test house: denoising steps, guidance scale, conditioning
+    on and off, inpainting on and off. Writes ``ablation.csv``, ``ablation.json`` and
+    ``ablation.png``; returns a table.
+
+    For a conditional ``predictor``, conditioning "off" is scored twice: the same net given no
+    RGB-D (its learnt null tokens) and, when given, a separately trained ``unconditional``
+    predictor (inpainting only), the paper's "no conditioning" model.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     shards = sorted(Path(data_dir).glob("*.npz"))
+    if not shards:
+        raise FileNotFoundError(f"no .npz shards in {data_dir}")
     shard = Path(data_dir) / house if house else shards[0]
     with tempfile.TemporaryDirectory() as folder:  # the loaders read folders of shards
         (Path(folder) / shard.name).symlink_to(shard.resolve())
         data = load_eval_data(folder, max_samples)
     rows = []
 
-    def score(group: str, value: Any, **kw) -> None:
-        r = evaluate_predictor(predictor, data, seed=seed, with_fid=False, progress=False, **kw)
+    def score(group: str, value: Any, model=predictor, **kw) -> None:
+        r = evaluate_predictor(model, data, seed=seed, with_fid=False, progress=False, **kw)
         rows.append({"ablation": group, "setting": str(value), **{s: r["model"][s] for s in SCORES},
                      "seconds_per_map": r["seconds_per_map"]})  # fmt: skip
 
@@ -67,7 +75,10 @@ def run_ablation(predictor, data_dir: Path, out: Path, house: str | None = None,
     if predictor.conditional:
         for g in (0.0, 1.0, 3.0, 5.0):
             score("guidance", g, guidance=g)
-        score("conditioning", "off", use_rgbd=False)
+        score("conditioning", "rgbd")
+        score("conditioning", "no rgbd", use_rgbd=False)
+        if unconditional is not None:
+            score("conditioning", "uncond net", model=unconditional)
     score("inpainting", "on", inpaint=True)
     score("inpainting", "off", inpaint=False)
     out.mkdir(parents=True, exist_ok=True)
@@ -79,6 +90,10 @@ def run_ablation(predictor, data_dir: Path, out: Path, house: str | None = None,
     if not predictor.conditional:
         note = ("the model is unconditional (inpainting only), so the guidance and "
                 "conditioning ablations do not apply to it")  # fmt: skip
+    elif unconditional is not None:
+        note = (f"'uncond net' is a separately trained unconditional model "
+                f"({unconditional.config.name}, {unconditional.metadata.get('steps', '?')} "
+                f"training steps)")  # fmt: skip
     summary = {"house": shard.name, "frames": len(data.gt), "rows": rows, "note": note}
     (out / "ablation.json").write_text(json.dumps(summary, indent=2))
     groups = sorted({r["ablation"] for r in rows})
