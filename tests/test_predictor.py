@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -423,3 +424,46 @@ def test_ablation_covers_the_papers_three_ablations(tmp_path, tiny, tiny_cond):
     assert "unconditional" in plain["note"]
     with pytest.raises(FileNotFoundError, match=r"no \.npz shards"):
         run_ablation(tiny, tmp_path / "nothing", tmp_path / "x")
+
+
+def test_fid_kid_feeds_clean_fid_every_height_slice(tmp_path, monkeypatch):
+    """With clean-fid and its weights present (faked here: they cannot be downloaded on this
+    machine), every height slice of every grid goes to clean-fid as a 40 x 40 grey image."""
+    import sys
+    import types
+
+    from PIL import Image
+
+    from scenesense_explore.predictor import metrics_eval
+
+    seen = {}
+
+    def compute(kind):
+        def run(folder_a, folder_b, **kwargs):
+            for name, folder in (("pred", folder_a), ("gt", folder_b)):
+                files = sorted(Path(folder).iterdir())
+                seen[name] = [np.asarray(Image.open(f)) for f in files]
+                seen[name + "_names"] = [f.name for f in files]
+            seen[kind] = kwargs
+            return 0.25
+
+        return run
+
+    fake = types.ModuleType("cleanfid")
+    fake.fid = types.SimpleNamespace(compute_fid=compute("fid"), compute_kid=compute("kid"))
+    monkeypatch.setitem(sys.modules, "cleanfid", fake)
+    weights = tmp_path / "inception.pt"
+    weights.write_bytes(b"stand-in")
+    monkeypatch.setattr(metrics_eval, "CLEANFID_WEIGHTS", weights)
+    rng = np.random.default_rng(0)
+    pred, gt = rng.random((2, *GRID_SHAPE)) < 0.3, rng.random((2, *GRID_SHAPE)) < 0.3
+    result = fid_kid(pred, gt, device="cpu")
+    assert result == {"available": True, "fid": 0.25, "kid_x1000": 250.0}
+    assert len(seen["pred"]) == len(seen["gt"]) == 2 * GRID_SHAPE[2]
+    assert seen["pred_names"][GRID_SHAPE[2]] == "000001_00.png"
+    for grids, images in ((pred, seen["pred"]), (gt, seen["gt"])):
+        for n, image in enumerate(images):
+            i, z = divmod(n, GRID_SHAPE[2])
+            assert image.shape == GRID_SHAPE[:2] and image.dtype == np.uint8
+            np.testing.assert_array_equal(image == 255, grids[i, :, :, z])
+    assert seen["fid"]["mode"] == "clean" and seen["kid"]["mode"] == "clean"
