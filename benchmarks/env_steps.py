@@ -42,11 +42,14 @@ def single(resolution: int, steps: int) -> float:
 
 
 def breakdown(steps: int) -> dict[str, float]:
-    """Milliseconds per 128 px step spent in each part, the env's own step order replayed."""
+    """Milliseconds per 128 px step spent in each part, the env's own step order replayed.
+    ``render`` is the whole RGB-D frame; ``ray_cast_alone`` times Open3D's ``cast_rays`` on
+    the same rays again, for how much of ``render`` it is."""
     env = gym.make("SceneSenseExplore-v0", house=HOUSE,
                    camera=CameraConfig(width=128, height=128)).unwrapped  # fmt: skip
     env.reset(seed=0)
-    parts = dict.fromkeys(("physics", "ray_cast", "shading", "map_update", "coverage", "crop"), 0.0)
+    names = ("physics", "render", "ray_cast_alone", "map_update", "coverage", "crop")
+    parts = dict.fromkeys(names, 0.0)
     cam = env.camera
     for t in range(steps):
         t0 = time.perf_counter()
@@ -55,7 +58,7 @@ def breakdown(steps: int) -> dict[str, float]:
         x, y, yaw = env.robot.pose
         frame = cam.render(x, y, yaw)
         t2 = time.perf_counter()
-        cam._scene.cast_rays(cam._rays_tensor)  # the cast alone, to split rendering in two
+        cam._scene.cast_rays(cam._rays_tensor)
         t3 = time.perf_counter()
         stats = env.map.integrate(frame)
         t4 = time.perf_counter()
@@ -63,8 +66,8 @@ def breakdown(steps: int) -> dict[str, float]:
         t5 = time.perf_counter()
         env.map.crop(env.robot.pose[:2], env.crop_shape)
         t6 = time.perf_counter()
-        spans = (t1 - t0, t3 - t2, (t2 - t1) - (t3 - t2), t4 - t3, t5 - t4, t6 - t5)
-        for key, dt in zip(parts, spans, strict=True):
+        for key, dt in zip(names, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5),
+                           strict=True):  # fmt: skip
             parts[key] += dt
     return {key: round(1e3 * v / steps, 3) for key, v in parts.items()}
 
