@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numba
@@ -90,12 +91,12 @@ class CameraConfig:
 
 
 def camera_rotation(yaw: float, pitch: float) -> np.ndarray:
-    """World-from-camera rotation: columns are the camera's x (right), y (down), z (forward)."""
-    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
-    forward = np.array([cy * cp, sy * cp, sp])
-    right = np.array([sy, -cy, 0.0])
-    down = np.cross(forward, right)
-    return np.stack([right, down, forward], axis=1)
+    """World-from-camera rotation: columns are the camera's x (right), y (down), z (forward).
+
+    Forward is (cos yaw cos pitch, sin yaw cos pitch, sin pitch), right is (sin yaw, -cos yaw, 0)
+    and down is forward x right, written out (this runs once per frame)."""
+    cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
+    return np.array([[sy, sp * cy, cy * cp], [-cy, sp * sy, sy * cp], [0.0, -cp, sp]])
 
 
 @dataclass
@@ -144,7 +145,7 @@ class RGBDCamera:
         if not np.isfinite(pose).all():
             raise ValueError(f"camera pose must be finite, got {pose.tolist()}")
         position = np.array([x, y, cfg.mount_height])
-        rotation = camera_rotation(yaw, np.radians(cfg.pitch_deg))
+        rotation = camera_rotation(yaw, math.radians(cfg.pitch_deg))
         _fill_rays(self._rays, self._dirs, rotation, position)
         hit = self._scene.cast_rays(self._rays_tensor)
         depth, rgb = _shade(
