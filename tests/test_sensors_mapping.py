@@ -5,7 +5,7 @@ from hypothesis import strategies as st
 
 from scenesense_explore.houses import Box, boxes_to_mesh, generate_house, voxelize_boxes
 from scenesense_explore.mapping import FREE, OCCUPIED, UNKNOWN, MapConfig, OccupancyMap
-from scenesense_explore.sensors import CameraConfig, RGBDCamera
+from scenesense_explore.sensors import CameraConfig, RGBDCamera, camera_rotation
 
 # A closed 4.1 m box room whose inner faces sit mid-voxel, so every return lands unambiguously.
 ROOM = [
@@ -277,3 +277,15 @@ def test_camera_noise_is_seeded_and_off_by_default(house0):
     assert (a.depth == 0).mean() > (clean.depth == 0).mean()
     with pytest.raises(ValueError):
         CameraConfig(dropout=1.5)
+
+
+@given(yaw=st.floats(-10, 10), pitch=st.floats(-1.5, 1.5))
+def test_camera_rotation_is_a_right_handed_frame_looking_along_yaw_and_pitch(yaw, pitch):
+    rot = camera_rotation(yaw, pitch)
+    np.testing.assert_allclose(rot.T @ rot, np.eye(3), atol=1e-12)
+    assert np.linalg.det(rot) == pytest.approx(1.0)
+    right, down, forward = rot.T
+    expected = [np.cos(yaw) * np.cos(pitch), np.sin(yaw) * np.cos(pitch), np.sin(pitch)]
+    np.testing.assert_allclose(forward, expected, atol=1e-12)
+    assert right[2] == 0.0 and down[2] <= 0.0  # level horizon; "down" never points up
+    np.testing.assert_allclose(np.cross(forward, right), down, atol=1e-12)
