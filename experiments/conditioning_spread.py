@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import tempfile
 from pathlib import Path
 
 SCORES = ("f1", "f1_unobserved", "mmd")
@@ -31,9 +30,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
 
-    with tempfile.TemporaryDirectory() as folder:  # the loader reads folders of shards
-        (Path(folder) / args.shard.name).symlink_to(args.shard.resolve())
-        data = load_eval_data(folder, args.max_samples)
+    data = load_eval_data(args.shard, args.max_samples)
     conditional, unconditional = Predictor.load(args.checkpoint), Predictor.load(args.unconditional)
     settings = {"rgbd": (conditional, True), "no rgbd": (conditional, False),
                 "uncond net": (unconditional, False)}  # fmt: skip

@@ -7,6 +7,7 @@ import scenesense_explore  # noqa: F401  (registers the env)
 from scenesense_explore.env import ACTION_TYPES, SceneSenseExploreEnv, boxes_from_voxels
 from scenesense_explore.houses import export_mesh, generate_house, voxelize_boxes
 from scenesense_explore.houses.geometry import boxes_overlap
+from scenesense_explore.mapping import MapConfig
 from scenesense_explore.sensors import CameraConfig
 
 SMALL = CameraConfig(width=32, height=32)
@@ -258,3 +259,19 @@ def test_ppo_example_smoke():
     spec.loader.exec_module(module)
     result = module.train(steps=256, envs=1, seed=0)
     assert result["steps"] >= 256
+
+
+@pytest.mark.parametrize("action_type", ACTION_TYPES)
+def test_simulated_time_is_the_time_physics_ran(action_type):
+    env = make(action_type)
+    env.reset(seed=0)
+    for _ in range(4):
+        *_, info = env.step(env.action_space.sample())
+    assert info["sim_time_s"] == pytest.approx(env.robot.data.time)
+    assert info["sim_time_s"] > 0
+
+
+def test_map_voxel_size_must_match_the_ground_truth():
+    env = make(map_config=MapConfig(voxel_size=0.05))
+    with pytest.raises(ValueError, match="voxel_size"):
+        env.reset(seed=0)

@@ -114,7 +114,13 @@ class SceneSenseExploreEnv(gym.Env):
         """(Re)build house-dependent objects; reused while the house stays the same."""
         if spec == self._built_for:
             return
-        self.house = make_house(spec)
+        house = make_house(spec)
+        if not np.isclose(house.ground_truth.voxel_size, self.map_config.voxel_size):
+            raise ValueError(
+                f"map voxel_size {self.map_config.voxel_size} m must equal the ground truth's "
+                f"{house.ground_truth.voxel_size} m: coverage compares them voxel for voxel"
+            )
+        self.house = house
         self.robot = Robot(self.house, self.robot_config)
         self.camera = RGBDCamera(self.house.mesh, self.camera_config)
         self.coverage = CoverageTracker(self.house.ground_truth)
@@ -190,8 +196,7 @@ class SceneSenseExploreEnv(gym.Env):
         cfg = self.robot_config
         if self.action_type == "velocity":
             a = np.asarray(action, dtype=np.float64)
-            c, n = self.robot.step(a[0] * cfg.max_speed, a[1] * cfg.max_turn_rate, self.control_dt)
-            return c, n, self.control_dt
+            return self.robot.step(a[0] * cfg.max_speed, a[1] * cfg.max_turn_rate, self.control_dt)
         if self.action_type == "discrete":
             x, y, yaw = self.robot.pose
             if int(action) == 0:
@@ -233,11 +238,10 @@ class SceneSenseExploreEnv(gym.Env):
                 if abs(err) < np.radians(1.0):
                     break
                 linear, angular = 0.0, np.clip(3.0 * err, -cfg.max_turn_rate, cfg.max_turn_rate)
-            c, n = self.robot.step(linear, angular, tick)
-            contact_s, onsets, elapsed = contact_s + c, onsets + n, elapsed + tick
+            c, n, dt = self.robot.step(linear, angular, tick)
+            contact_s, onsets, elapsed = contact_s + c, onsets + n, elapsed + dt
         if elapsed == 0.0:  # already there: still advance time by one tick
-            c, n = self.robot.step(0.0, 0.0, tick)
-            contact_s, onsets, elapsed = c, n, tick
+            return self.robot.step(0.0, 0.0, tick)
         return contact_s, onsets, elapsed
 
     # ------------------------------------------------------------------ sensing

@@ -126,9 +126,10 @@ class Robot:
             for c in self.data.contact[: self.data.ncon]
         )
 
-    def step(self, linear: float, angular: float, duration: float) -> tuple[float, int]:
-        """Track a body-frame velocity command for ``duration`` seconds; returns the seconds
-        spent in contact with the house and the number of contacts that began."""
+    def step(self, linear: float, angular: float, duration: float) -> tuple[float, int, float]:
+        """Track a body-frame velocity command for ``duration`` seconds, rounded to whole
+        physics steps (at least one); returns the seconds spent in contact with the house, the
+        number of contacts that began, and the seconds actually simulated."""
         cfg = self.config
         v_goal = min(max(float(linear), -cfg.max_speed), cfg.max_speed)
         w_goal = min(max(float(angular), -cfg.max_turn_rate), cfg.max_turn_rate)
@@ -136,7 +137,8 @@ class Robot:
         v, w = float(self.command[0]), float(self.command[1])
         qpos, ctrl = self.data.qpos, self.data.ctrl
         contact_s, onsets = 0.0, 0
-        for _ in range(max(1, round(duration / cfg.physics_dt))):
+        n_steps = max(1, round(duration / cfg.physics_dt))
+        for _ in range(n_steps):
             v += min(max(v_goal - v, -dv), dv)
             w += min(max(w_goal - w, -dw), dw)
             yaw = qpos[2]
@@ -148,4 +150,4 @@ class Robot:
                 onsets += not self.touching
             self.touching = touching
         self.command[:] = (v, w)
-        return contact_s, onsets
+        return contact_s, onsets, n_steps * cfg.physics_dt

@@ -9,8 +9,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-GRID_SHAPE: tuple[int, int, int] = (40, 40, 23)  # [x, y, z] voxels of one local map
-VOXEL_SIZE_M = 0.1
+from scenesense_explore.mapping import PAPER_CROP_SHAPE, MapConfig
+
+GRID_SHAPE: tuple[int, int, int] = PAPER_CROP_SHAPE  # [x, y, z] voxels of one local map
+VOXEL_SIZE_M = MapConfig.voxel_size
 CROP_EXTENT_M: tuple[float, float, float] = tuple(n * VOXEL_SIZE_M for n in GRID_SHAPE)  # type: ignore[assignment]
 SAMPLERS: tuple[str, ...] = ("ddpm", "ddim", "dpmsolver++")
 # Steps used when a sampler other than the config's own is asked for without a step count.

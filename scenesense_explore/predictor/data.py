@@ -33,12 +33,23 @@ def write_shard(
 
 
 def shard_paths(data_dir: str | Path) -> list[Path]:
-    """The ``*.npz`` shards of a directory, sorted; FileNotFoundError if there are none."""
+    """The ``*.npz`` shards of a directory, sorted (or just the shard named); FileNotFoundError
+    if there are none."""
     data_dir = Path(data_dir)
+    if data_dir.is_file():
+        return [data_dir]
     paths = sorted(data_dir.glob("*.npz"))
     if not paths:
         raise FileNotFoundError(f"no .npz shards in {data_dir}")
     return paths
+
+
+def read_shard(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of one shard (never unpickled), checked; ValueError names a bad shard."""
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {key: z[key] for key in z.files if key in ("local_map", "gt", "points")}
+    check_shard_arrays(arrays, path)
+    return arrays
 
 
 def check_shard_arrays(arrays: dict[str, np.ndarray], path: Path) -> None:
@@ -94,9 +105,7 @@ def load_shards(data_dir: str | Path, with_points: bool = False) -> OccupancyDat
     """Read every shard's ground truth (and points if asked); ValueError names a bad shard."""
     bits, clouds, rows = [], [], []
     for i, path in enumerate(shard_paths(data_dir)):
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {key: z[key] for key in z.files if key in ("local_map", "gt", "points")}
-        check_shard_arrays(arrays, path)
+        arrays = read_shard(path)
         gt = arrays["gt"]
         bits.append(np.packbits(gt.reshape(len(gt), -1), axis=1))
         if with_points:

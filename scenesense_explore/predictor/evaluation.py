@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from scenesense_explore.predictor.data import check_shard_arrays, shard_paths
+from scenesense_explore.predictor.data import read_shard, shard_paths
 from scenesense_explore.predictor.metrics_eval import (
     fid_kid,
     fid_kid_status,
@@ -31,13 +31,12 @@ class EvalData:
 
 
 def load_eval_data(data_dir: str | Path, max_samples: int | None = None) -> EvalData:
-    """Read the shards of ``data_dir`` in order, stopping after ``max_samples`` frames."""
+    """Read the shards of ``data_dir`` (or the one shard it names) in order, stopping after
+    ``max_samples`` frames."""
     maps, gts, clouds = [], [], []
     have_points, total = True, 0
     for path in shard_paths(data_dir):
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {key: z[key] for key in z.files if key in ("local_map", "gt", "points")}
-        check_shard_arrays(arrays, path)
+        arrays = read_shard(path)
         n = len(arrays["gt"])
         take = n if max_samples is None else min(n, max_samples - total)
         maps.append(arrays["local_map"][:take])

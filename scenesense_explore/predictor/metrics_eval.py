@@ -133,11 +133,12 @@ def fid_kid(
     status = fid_kid_status()
     if not status["available"]:
         return status
-    import torch
     from cleanfid import fid
     from PIL import Image
 
-    dev = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+    from scenesense_explore.predictor.predict import pick_device
+
+    dev = pick_device(device)
     with tempfile.TemporaryDirectory() as tmp:
         dirs = []
         for name, grids in (("pred", pred), ("gt", gt)):

@@ -188,7 +188,7 @@ class Predictor:
         observed = torch.from_numpy(np.ascontiguousarray(to_model_layout(maps))).to(self.device)
         observed = observed.repeat_interleave(k, dim=0)
         tokens = None
-        if clouds is not None:
+        if clouds is not None and guidance > 0 and any(c is not None and len(c) for c in clouds):
             tokens = self._encode(clouds, seed, generator).repeat_interleave(k, dim=0)
         x = sample_occupancy(
             self.model, observed, sampler=sampler, steps=steps, generator=generator,
@@ -209,16 +209,9 @@ class Predictor:
                 f"this predictor ({self.config.name}) is unconditional: pass rgbd=None "
                 "(check Predictor.conditional)"
             )
-        if single:
-            clouds: list = [rgbd]
-        elif isinstance(rgbd, np.ndarray):
-            if rgbd.ndim != 3:
-                raise ValueError(
-                    f"rgbd for a batch of {n} maps must be (N, P, 6), got {rgbd.shape}"
-                )
-            clouds = list(rgbd)
-        else:
-            clouds = list(rgbd)
+        if not single and isinstance(rgbd, np.ndarray) and rgbd.ndim != 3:
+            raise ValueError(f"rgbd for a batch of {n} maps must be (N, P, 6), got {rgbd.shape}")
+        clouds = [rgbd] if single else list(rgbd)
         if len(clouds) != n:
             raise ValueError(f"got {len(clouds)} point clouds for {n} local maps")
         return [None if c is None else check_points(c, "rgbd") for c in clouds]
@@ -226,7 +219,8 @@ class Predictor:
     def _encode(
         self, clouds: list[np.ndarray | None], seed: int | None, generator: torch.Generator
     ) -> torch.Tensor:
-        """Tokens for each cloud; missing or empty clouds get the null token."""
+        """Tokens for each cloud; missing or empty clouds get the null token. Not called when
+        the tokens would go unused (guidance 0, or no cloud at all)."""
         enc = self.config.encoder
         assert enc is not None
         rng = np.random.default_rng(seed)

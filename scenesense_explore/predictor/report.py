@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import csv
 import json
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from scenesense_explore.predictor.data import shard_paths
 from scenesense_explore.predictor.evaluation import evaluate_predictor, load_eval_data
 
 SCORES = ("f1", "iou", "f1_unobserved", "iou_unobserved", "mmd")
@@ -55,13 +55,8 @@ def run_ablation(predictor, data_dir: Path, out: Path, house: str | None = None,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    shards = sorted(Path(data_dir).glob("*.npz"))
-    if not shards:
-        raise FileNotFoundError(f"no .npz shards in {data_dir}")
-    shard = Path(data_dir) / house if house else shards[0]
-    with tempfile.TemporaryDirectory() as folder:  # the loaders read folders of shards
-        (Path(folder) / shard.name).symlink_to(shard.resolve())
-        data = load_eval_data(folder, max_samples)
+    shard = Path(data_dir) / house if house else shard_paths(data_dir)[0]
+    data = load_eval_data(shard, max_samples)
     rows = []
 
     def score(group: str, value: Any, model=predictor, **kw) -> None:

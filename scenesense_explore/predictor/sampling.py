@@ -54,15 +54,26 @@ def _guided_noise(
     tokens: torch.Tensor | None,
     guidance: float,
 ) -> torch.Tensor:
-    """Noise estimate; with tokens, eps = eps_null + s * (eps_cond - eps_null) in one batch."""
-    if tokens is None or guidance == 0.0:
+    """Noise estimate. ``tokens`` as prepared by :func:`_guidance_tokens`: None (the
+    unconditional estimate), the conditioning tokens (s = 1), or conditioning and null tokens
+    stacked, for eps = eps_null + s * (eps_cond - eps_null) in one batch."""
+    if tokens is None:
         return model(x, t)  # unconditional net, or a conditional one given its null token
     if guidance == 1.0:
         return model(x, t, tokens)
-    null = model.null_tokens(len(x), tokens.shape[1])
-    both = model(torch.cat([x, x]), t, torch.cat([tokens, null]))
-    cond, uncond = both.chunk(2)
+    cond, uncond = model(torch.cat([x, x]), t, tokens).chunk(2)
     return uncond + guidance * (cond - uncond)
+
+
+def _guidance_tokens(
+    model: OccupancyDenoiser, tokens: torch.Tensor | None, guidance: float
+) -> torch.Tensor | None:
+    """The tokens every denoising step uses, built once per sampling loop."""
+    if tokens is None or guidance == 0.0:
+        return None
+    if guidance == 1.0:
+        return tokens
+    return torch.cat([tokens, model.null_tokens(len(tokens), tokens.shape[1])])
 
 
 @torch.inference_mode()
@@ -94,6 +105,7 @@ def sample_occupancy(
     clean = torch.where(observed == 1, 1.0, -1.0)
     shape, batch = observed.shape, observed.shape[0]
     x = torch.randn(shape, generator=generator, device=device) * scheduler.init_noise_sigma
+    tokens = _guidance_tokens(model, tokens, guidance)
     for t in scheduler.timesteps:
         if inpaint:
             noise = torch.randn(shape, generator=generator, device=device)

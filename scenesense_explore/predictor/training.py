@@ -24,6 +24,7 @@ from safetensors.torch import save_file
 from tqdm.auto import tqdm
 
 from scenesense_explore.predictor.checkpoint import (
+    WEIGHTS_FILE,
     CheckpointError,
     load_state,
     read_config,
@@ -276,7 +277,7 @@ def _restore(
             f"{path} was trained with config {saved_config.name!r} that differs from this run's "
             f"{config.name!r}; use another out_dir or resume=False"
         )
-    load_state(model, read_tensors(path / "model.safetensors"), path)
+    load_state(model, read_tensors(path / WEIGHTS_FILE), path)
     tensors = read_tensors(path / STATE_TENSORS)
     try:
         state = json.loads((path / STATE_JSON).read_text())
