@@ -111,11 +111,9 @@ class FclCollisionChecker:
         self._robot = fcl.CollisionObject(fcl.Cylinder(radius, height), fcl.Transform())
         self._request = fcl.CollisionRequest(num_max_contacts=1)
         self._position = np.zeros(3)
-        self.checks = 0
 
     def is_free(self, x: float, y: float) -> bool:
         """True when the cylinder centred at (x, y) touches no obstacle voxel."""
-        self.checks += 1
         if not self._objects:
             return True
         self._position[:] = (x, y, self.z_center)

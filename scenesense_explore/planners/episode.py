@@ -139,9 +139,9 @@ def run_episode(
                 explorer.give_up(frontier)
         if follower is None:
             plan = explorer.plan(env.map, pose)
-            debt += cfg.latency.charge(plan.compute_s)
-            rec.plan(info["sim_time_s"], plan.compute_s, cfg.latency.charge(plan.compute_s),
-                     plan.status, reason)  # fmt: skip
+            charged = cfg.latency.charge(plan.compute_s)
+            debt += charged
+            rec.plan(info["sim_time_s"], plan.compute_s, charged, plan.status, reason)
             env.overlays = {
                 "frontiers": np.array([f.centroid for f in plan.frontiers]).reshape(-1, 2)
             }

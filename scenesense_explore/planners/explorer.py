@@ -69,8 +69,6 @@ class Plan:
     frontier: Frontier | None = None
     frontiers: list[Frontier] = field(default_factory=list)
     compute_s: float = 0.0
-    timings: dict[str, float] = field(default_factory=dict)
-    fcl_checks: int = 0
 
 
 class FrontierExplorer:
@@ -78,7 +76,6 @@ class FrontierExplorer:
 
     def __init__(self, config: ExplorerConfig | None = None) -> None:
         self.config = config or ExplorerConfig()
-        self.cycles = 0
         self._swept: set[tuple[int, int]] = set()
         self._blacklist: set[tuple[int, int]] = set()  # frontier columns given up on
         self.checker: FclCollisionChecker | None = None
@@ -155,49 +152,38 @@ class FrontierExplorer:
         return clearance > self.config.check_radius + self.grid.voxel_size / 2
 
     def plan(self, occ_map: OccupancyMap, pose: np.ndarray) -> Plan:
-        """One planning cycle: frontiers, goal choice, OMPL path, path check."""
+        """One planning cycle: frontiers, escape if inside the margin, goal choice, OMPL path,
+        path check."""
         cfg = self.config
         t0 = time.perf_counter()
-        timings = {}
         self.record_pose(pose, occ_map.voxel_size)
         checker = self.update_checker(occ_map)
-        timings["obstacles"] = time.perf_counter() - t0
-        t = time.perf_counter()
         frontiers = cluster_frontiers(
             self.grid, self.band, cfg.min_frontier_cells, self.swept, self.ignored
         )
-        timings["frontiers"] = time.perf_counter() - t
-        self.cycles += 1
         if not frontiers:
-            return self._done(Plan("no_frontiers", frontiers=frontiers), t0, timings)
-        t = time.perf_counter()
-        nav = self.nav_grid()
+            return self._done(Plan("no_frontiers", frontiers=frontiers), t0)
+        if not checker.is_free(pose[0], pose[1]):
+            escape = self.escape_point(np.asarray(pose[:2]))
+            if escape is None:
+                return self._done(Plan("start_in_collision", frontiers=frontiers), t0)
+            path = np.stack([np.asarray(pose[:2], float), escape])
+            return self._done(Plan("escape", path, frontiers=frontiers), t0)
         scored = score_frontiers(
-            frontiers, self.grid, nav, np.asarray(pose[:2]), cfg.sensor_range,
+            frontiers, self.grid, self.nav_grid(), np.asarray(pose[:2]), cfg.sensor_range,
             cfg.length_scale, checker.is_free,
         )  # fmt: skip
         if cfg.goal_rule == "nearest":
             scored.sort(key=lambda f: f.cost)
-        timings["goals"] = time.perf_counter() - t
-        if not checker.is_free(pose[0], pose[1]):
-            escape = self.escape_point(np.asarray(pose[:2]))
-            if escape is None:
-                return self._done(Plan("start_in_collision", frontiers=frontiers), t0, timings)
-            path = np.stack([np.asarray(pose[:2], float), escape])
-            return self._done(Plan("escape", path, frontiers=frontiers), t0, timings)
-        t = time.perf_counter()
         for frontier in scored[: cfg.goals_to_try]:
             path = plan_path(
                 checker.is_free, np.asarray(pose[:2]), frontier.viewpoint,
                 self.grid.bounds_xy, cfg.ompl,
             )  # fmt: skip
             if path is not None and checker.path_free(path):
-                timings["ompl"] = time.perf_counter() - t
-                plan = Plan("ok", path, frontier, frontiers)
-                return self._done(plan, t0, timings)
-        timings["ompl"] = time.perf_counter() - t
+                return self._done(Plan("ok", path, frontier, frontiers), t0)
         status = "no_path" if scored else "no_reachable_frontier"
-        return self._done(Plan(status, frontiers=frontiers), t0, timings)
+        return self._done(Plan(status, frontiers=frontiers), t0)
 
     def escape_point(self, xy: np.ndarray, max_distance: float = 0.6) -> np.ndarray | None:
         """The nearest collision-free position on rings around ``xy`` (5 cm apart, 24
@@ -209,8 +195,7 @@ class FrontierExplorer:
                     return p
         return None
 
-    def _done(self, plan: Plan, t0: float, timings: dict[str, float]) -> Plan:
+    @staticmethod
+    def _done(plan: Plan, t0: float) -> Plan:
         plan.compute_s = time.perf_counter() - t0
-        plan.timings = timings
-        plan.fcl_checks = self.checker.checks if self.checker else 0
         return plan

@@ -34,7 +34,7 @@ class PathFollower:
 
     def command(self, pose: np.ndarray) -> tuple[float, float]:
         cfg = self.config
-        xy, yaw = np.asarray(pose[:2], float), float(pose[2])
+        xy = np.asarray(pose[:2], float)
         end = self.path[-1]
         to_end = float(np.hypot(*(end - xy)))
         if to_end < cfg.arrival_tolerance:
@@ -49,7 +49,7 @@ class PathFollower:
                 break
             self.progress += 1
         target = self._lookahead_point(xy)
-        err = float((np.arctan2(*(target - xy)[::-1]) - yaw + np.pi) % (2 * np.pi) - np.pi)
+        err = heading_error(pose, target)
         angular = float(np.clip(cfg.turn_gain * err, -cfg.max_turn_rate, cfg.max_turn_rate))
         speed = cfg.cruise_speed * min(1.0, to_end / cfg.slow_down_distance + 0.3)
         linear = speed * max(0.0, np.cos(err)) ** 3
