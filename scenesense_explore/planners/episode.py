@@ -134,7 +134,6 @@ def run_episode(
                                waiting=False)  # fmt: skip
                 continue
             facing = None
-            explorer.update_checker(env.map)
             if explorer.frontier_still_open(frontier, env.map):
                 explorer.give_up(frontier)
         if follower is None:

@@ -88,11 +88,10 @@ class FrontierExplorer:
         r = self.config.check_radius + voxel_size / 2
         n = int(np.ceil(r / voxel_size))
         cx, cy = np.floor(np.asarray(pose[:2]) / voxel_size).astype(int)
-        for i in range(cx - n, cx + n + 1):
-            for j in range(cy - n, cy + n + 1):
-                center = (np.array([i, j]) + 0.5) * voxel_size
-                if np.hypot(*(center - pose[:2])) <= r:
-                    self._swept.add((i, j))
+        i, j = np.mgrid[cx - n : cx + n + 1, cy - n : cy + n + 1]
+        centers = (np.stack([i, j], axis=-1) + 0.5) * voxel_size
+        inside = np.hypot(centers[..., 0] - pose[0], centers[..., 1] - pose[1]) <= r
+        self._swept.update(zip(i[inside].tolist(), j[inside].tolist(), strict=True))
 
     def give_up(self, frontier: Frontier) -> None:
         """Never target these frontier columns again (their viewpoint was reached and they
@@ -109,10 +108,15 @@ class FrontierExplorer:
             mask[idx[ok, 0], idx[ok, 1]] = True
         return mask
 
+    @property
+    def ignored(self) -> np.ndarray:
+        """The given-up frontier columns, on the current grid (they change no obstacle)."""
+        return self._mask(self._blacklist, self.grid)
+
     def update_checker(self, occ_map: OccupancyMap) -> FclCollisionChecker:
         """Rebuild the band grid and the fcl obstacles from the current map; reused while
-        neither the map nor the swept and given-up columns have changed since."""
-        version = (id(occ_map), occ_map.scans, len(self._swept), len(self._blacklist))
+        neither the map nor the swept columns have changed since."""
+        version = (id(occ_map), occ_map.scans, len(self._swept))
         if self.checker is not None and version == self._version:
             return self.checker
         cfg = self.config
@@ -122,7 +126,6 @@ class FrontierExplorer:
         band_layers = int(np.ceil((cfg.robot_height - cfg.floor_clearance) / v))
         self.band = self.grid.states[:, :, :band_layers]
         self.swept = self._mask(self._swept, self.grid)
-        self.ignored = self._mask(self._blacklist, self.grid)
         self.obstacles = obstacle_voxels(self.band, cfg.policy, self.swept)
         self.checker = FclCollisionChecker(
             self.obstacles, self.grid.key_lo, v, cfg.check_radius,
@@ -137,9 +140,8 @@ class FrontierExplorer:
 
     def frontier_still_open(self, frontier: Frontier, occ_map: OccupancyMap) -> bool:
         """True while at least a fifth of the goal frontier's cells are still frontier in the
-        map as of the last ``update_checker``."""
-        if self.grid is None:
-            return True
+        map."""
+        self.update_checker(occ_map)
         mask = frontier_mask(self.band, self.swept) & ~self.ignored
         idx = frontier.cells + (frontier.key_lo - self.grid.key_lo[:2])
         ok = np.all((idx >= 0) & (idx < mask.shape), axis=1)
