@@ -241,6 +241,13 @@ class OccupancyMap:
         )
         return out
 
+    def crop_first_key(
+        self, center: np.ndarray, shape: tuple[int, int, int] = PAPER_CROP_SHAPE, z_min=-0.1
+    ) -> np.ndarray:
+        """Key of the first voxel of the crop that ``crop`` returns."""
+        c = self.keys_of(np.array([center[0], center[1], z_min]))
+        return np.array([c[0] - shape[0] // 2, c[1] - shape[1] // 2, c[2]])
+
     def crop(
         self,
         center: np.ndarray,
@@ -250,21 +257,10 @@ class OccupancyMap:
         """Local grid around a position, axis-aligned with the world: ``shape`` voxels in x, y
         (centred on the voxel holding ``center``) and z (starting at the layer holding
         ``z_min``; the default starts with the floor slab and spans floor to 2.2 m)."""
-        c = self.keys_of(np.array([center[0], center[1], z_min]))
-        first = np.array([c[0] - shape[0] // 2, c[1] - shape[1] // 2, c[2]])
-        return self.crop_keys(first, shape)
+        return self.crop_keys(self.crop_first_key(center, shape, z_min), shape)
 
     def crop_origin(
         self, center: np.ndarray, shape: tuple[int, int, int] = PAPER_CROP_SHAPE, z_min=-0.1
     ) -> np.ndarray:
         """World coordinates of the corner of the crop returned by ``crop``."""
-        c = self.keys_of(np.array([center[0], center[1], z_min]))
-        return np.array([c[0] - shape[0] // 2, c[1] - shape[1] // 2, c[2]]) * self.voxel_size
-
-    def count(self, state: int) -> int:
-        """Number of voxels in a state (UNKNOWN counts only allocated voxels)."""
-        return int((self._classify(self.logodds) == state).sum())
-
-    def known_keys(self) -> np.ndarray:
-        """Keys (N, 3) of every observed voxel."""
-        return np.argwhere(~np.isnan(self.logodds)) + self.lo
+        return self.crop_first_key(center, shape, z_min) * self.voxel_size

@@ -37,7 +37,6 @@ class CoverageTracker:
         self.voxel_size = gt.voxel_size
         self.key_lo = np.round(gt.origin / gt.voxel_size).astype(np.int64)
         self.total = int(self.observable.sum())
-        self.total_floor = int(self.floor_cells.sum())
         self._k_floor = gt.floor_layer
         self.reset()
 
@@ -70,7 +69,3 @@ class CoverageTracker:
     def floor_area_m2(self) -> float:
         """Observed floor area in square metres."""
         return self.floor_count * self.voxel_size**2
-
-    @property
-    def floor_fraction(self) -> float:
-        return self.floor_count / max(1, self.total_floor)

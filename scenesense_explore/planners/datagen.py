@@ -38,10 +38,10 @@ def _recorder(cfg: DatagenConfig, rng: np.random.Generator):
             return
         next_time[0] += cfg.record_every_s
         pose = env.robot.pose
-        crop = env.map.crop(pose[:2], PAPER_CROP_SHAPE)
-        origin = env.map.crop_origin(pose[:2], PAPER_CROP_SHAPE)
-        first_key = np.round(origin / env.map.voxel_size).astype(np.int64)
+        first_key = env.map.crop_first_key(pose[:2], PAPER_CROP_SHAPE)
+        crop = env.map.crop_keys(first_key, PAPER_CROP_SHAPE)
         gt = env.house.ground_truth.crop_keys(first_key, PAPER_CROP_SHAPE)
+        origin = first_key * env.map.voxel_size
         xyz, rgb = env.frame.points()
         local = xyz - origin
         extent = np.array(PAPER_CROP_SHAPE) * env.map.voxel_size
@@ -77,10 +77,7 @@ def generate(cfg: DatagenConfig, out: Path, progress: bool = True) -> list[Path]
         run_episode(seed, episode, on_step=on_step)
         tmp = path.with_suffix(".tmp.npz")
         write_shard(tmp, np.stack(rows["local_map"]), np.stack(rows["gt"]),
-                    np.stack(rows["points"]))  # fmt: skip
-        with np.load(tmp) as data:
-            arrays = dict(data)
-        np.savez_compressed(tmp, pose=np.stack(rows["pose"]), **arrays)
+                    np.stack(rows["points"]), pose=np.stack(rows["pose"]))  # fmt: skip
         tmp.replace(path)
         written.append(path)
     index = {"config": cfg.__dict__, "shards": [p.name for p in written]}

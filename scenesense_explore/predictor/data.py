@@ -19,16 +19,21 @@ _CELLS = int(np.prod(GRID_SHAPE))
 
 
 def write_shard(
-    path: str | Path, local_map: np.ndarray, gt: np.ndarray, points: np.ndarray | None = None
+    path: str | Path,
+    local_map: np.ndarray,
+    gt: np.ndarray,
+    points: np.ndarray | None = None,
+    **extra: np.ndarray,
 ) -> Path:
-    """Write one compressed shard in the layout :func:`load_shards` reads."""
+    """Write one compressed shard in the layout :func:`load_shards` reads; ``extra`` arrays
+    (for example the poses) are stored beside it and ignored by the loaders."""
     path = Path(path)
     arrays = {"local_map": np.asarray(local_map, np.int8), "gt": np.asarray(gt, bool)}
     if points is not None:
         arrays["points"] = np.asarray(points, np.float32)
     check_shard_arrays(arrays, path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(path, **arrays)
+    np.savez_compressed(path, **arrays, **extra)
     return path
 
 
