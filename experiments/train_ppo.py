@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 import scenesense_explore  # noqa: F401  (registers the env)
+from scenesense_explore.mapping import column_states
 from scenesense_explore.sensors import CameraConfig
 
 
@@ -30,9 +31,7 @@ class TopDownObservation(gym.ObservationWrapper):
 
     def observation(self, obs):
         crop = obs["local_map"][:, :, self.band[0] : self.band[1]]
-        column = np.where(
-            (crop == 1).any(axis=2), 1.0, np.where((crop == 0).any(axis=2), 0.0, -1.0)
-        )
+        column = column_states(crop)
         x, y, yaw = obs["pose"]
         pose = np.array([np.tanh(x / 20), np.tanh(y / 20), yaw / np.pi], np.float32)
         return np.concatenate([column.ravel().astype(np.float32), pose])

@@ -289,3 +289,12 @@ def test_camera_rotation_is_a_right_handed_frame_looking_along_yaw_and_pitch(yaw
     np.testing.assert_allclose(forward, expected, atol=1e-12)
     assert right[2] == 0.0 and down[2] <= 0.0  # level horizon; "down" never points up
     np.testing.assert_allclose(np.cross(forward, right), down, atol=1e-12)
+
+
+def test_column_states_occupied_beats_free_beats_unknown():
+    from scenesense_explore.mapping import column_states
+
+    states = np.full((3, 1, 4), UNKNOWN, np.int8)
+    states[0, 0, [1, 2]] = [FREE, OCCUPIED]
+    states[1, 0, 3] = FREE
+    np.testing.assert_array_equal(column_states(states)[:, 0], [OCCUPIED, FREE, UNKNOWN])

@@ -6,7 +6,7 @@ import itertools
 
 import numpy as np
 
-from scenesense_explore.mapping.occupancy import FREE, OCCUPIED, OccupancyMap
+from scenesense_explore.mapping.occupancy import FREE, OCCUPIED, OccupancyMap, column_states
 
 COLORS = {
     "unknown": (200, 200, 200),
@@ -42,16 +42,15 @@ def map_picture(
     k0 = np.floor(np.array([bounds_xy[0][0], bounds_xy[0][1], band[0]]) / v).astype(np.int64)
     k1 = np.floor(np.array([bounds_xy[1][0], bounds_xy[1][1], band[1]]) / v).astype(np.int64)
     states = occ_map.crop_keys(k0, tuple(int(n) for n in k1 - k0 + 1))
-    occupied = (states == OCCUPIED).any(axis=2)
-    free = (states == FREE).any(axis=2)
-    img = np.empty((*occupied.shape, 3), dtype=np.uint8)
+    columns = column_states(states)
+    img = np.empty((*columns.shape, 3), dtype=np.uint8)
     img[:] = COLORS["unknown"]
-    img[free] = COLORS["free"]
+    img[columns == FREE] = COLORS["free"]
     if predicted is not None and len(predicted):
         idx = np.floor(np.asarray(predicted)[:, :2] / v).astype(np.int64) - k0[:2]
-        ok = np.all((idx >= 0) & (idx < occupied.shape), axis=1)
+        ok = np.all((idx >= 0) & (idx < columns.shape), axis=1)
         img[idx[ok, 0], idx[ok, 1]] = COLORS["predicted"]
-    img[occupied] = COLORS["occupied"]
+    img[columns == OCCUPIED] = COLORS["occupied"]
     img = np.repeat(np.repeat(img, pixels_per_voxel, 0), pixels_per_voxel, 1)
     scale = pixels_per_voxel / v
     origin = k0[:2] * v

@@ -8,6 +8,7 @@ from scenesense_explore.mapping.occupancy import (
     IntegrationStats,
     MapConfig,
     OccupancyMap,
+    column_states,
 )
 
 __all__ = [
@@ -18,4 +19,5 @@ __all__ = [
     "IntegrationStats",
     "MapConfig",
     "OccupancyMap",
+    "column_states",
 ]

@@ -25,6 +25,14 @@ UNKNOWN, FREE, OCCUPIED = -1, 0, 1
 PAPER_CROP_SHAPE = (40, 40, 23)  # 4 m x 4 m x 2.3 m at 0.1 m, as SceneSense
 
 
+def column_states(states: np.ndarray) -> np.ndarray:
+    """Project (nx, ny, nz) voxel states to (nx, ny) int8 columns: occupied if any voxel is,
+    else free if any voxel is, else unknown (the top-down view planners and pictures use)."""
+    occupied = (states == OCCUPIED).any(axis=2)
+    free = (states == FREE).any(axis=2)
+    return np.where(occupied, OCCUPIED, np.where(free, FREE, UNKNOWN)).astype(np.int8)
+
+
 @functools.cache
 def _directions(camera: CameraConfig) -> np.ndarray:
     return np.ascontiguousarray(camera.camera_directions().reshape(-1, 3))
