@@ -79,7 +79,8 @@ def plan_path(
     setup = og.SimpleSetup(space)
     setup.setStateValidityChecker(lambda s: is_free(s[0], s[1]))
     info = setup.getSpaceInformation()
-    extent = float(np.max(np.subtract(bounds_xy[1], bounds_xy[0])))
+    # OMPL spaces motion checks at this fraction of the space's maximum extent (its diagonal)
+    extent = space.getMaximumExtent()
     info.setStateValidityCheckingResolution(min(0.5, config.check_step / max(extent, 1e-6)))
     s, g = space.allocState(), space.allocState()
     s[0], s[1] = float(start[0]), float(start[1])
@@ -94,10 +95,10 @@ def plan_path(
         return budget[0] > config.iterations
 
     if config.planner in TIMED_PLANNERS:
-        status = setup.solve(ob.timedPlannerTerminationCondition(config.time_budget_s))
+        setup.solve(ob.timedPlannerTerminationCondition(config.time_budget_s))
     else:
-        status = setup.solve(ob.PlannerTerminationCondition(exhausted))
-    if not setup.haveExactSolutionPath() or "Exact" not in str(status):
+        setup.solve(ob.PlannerTerminationCondition(exhausted))
+    if not setup.haveExactSolutionPath():
         return None
     path = setup.getSolutionPath()
     points = np.array(
