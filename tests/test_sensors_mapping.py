@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from scenesense_explore.houses import Box, boxes_to_mesh, generate_house, voxelize_boxes
@@ -213,6 +213,42 @@ def test_hits_are_exactly_the_endpoint_voxels_in_range(offsets):
     in_range = np.linalg.norm(pts - origin, axis=1) <= 2.5
     assert occ == {tuple(k) for k in np.floor(pts[in_range] / 0.1).astype(int)}
     assert not occ & free
+
+
+@given(
+    origin=st.tuples(*[st.floats(0.01, 0.99) for _ in range(3)]),  # inside a voxel, in voxels
+    offsets=st.lists(
+        st.tuples(*[st.floats(-3, 3, allow_nan=False) for _ in range(3)]), min_size=1, max_size=12
+    ),
+)
+def test_free_voxels_are_those_the_rays_cross(origin, offsets):
+    """Traversal walks from the sensor voxel to each endpoint voxel, whatever the rounding."""
+    origin = 0.1 * np.array(origin)
+    pts = origin + np.array(offsets)
+    pts = pts[np.linalg.norm(pts - origin, axis=1) > 1e-3]
+    m = OccupancyMap(MapConfig(max_range=4.0, hit_nudge=0.0))
+    m.integrate_points(origin, pts)
+    occ, free = known_sets(m)
+    ref_occ, strict, touched = reference_update(origin, pts, max_range=4.0)
+    assert occ == ref_occ
+    assert strict <= free <= touched
+
+
+@given(seed=st.integers(0, 40), pitch=st.floats(-40, 30), cell=st.floats(0, 1),
+       yaw=st.floats(-np.pi, np.pi))  # fmt: skip
+@settings(max_examples=25, deadline=None)
+def test_closed_form_floor_and_ceiling_render_as_open3d_does(seed, pitch, cell, yaw):
+    house = generate_house(seed)
+    cfg = CameraConfig(width=40, height=32, pitch_deg=pitch)
+    fast, full = RGBDCamera(house.mesh, cfg), RGBDCamera(house.mesh, cfg, closed_form_planes=False)
+    assert len(fast._planar) >= 4 and len(full._planar) == 0  # floor top and ceiling bottom
+    gt = house.ground_truth
+    free = np.argwhere(gt.navigable(0.25, 1.0))  # where the robot's camera can be
+    i, j = free[min(int(cell * len(free)), len(free) - 1)]
+    x, y = gt.centers(0)[i], gt.centers(1)[j]
+    a, b = fast.render(x, y, yaw), full.render(x, y, yaw)
+    np.testing.assert_allclose(a.depth, b.depth, atol=1e-5, rtol=1e-6)
+    assert (np.abs(a.rgb.astype(int) - b.rgb).max(axis=-1) > 1).mean() < 0.002  # ties at edges
 
 
 def _frame(house):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -107,6 +108,8 @@ class SceneSenseExploreEnv(gym.Env):
             self.action_space = spaces.Discrete(3)
         else:
             self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        if isinstance(self.action_space, spaces.Box):
+            self._low, self._high = self.action_space.low.tolist(), self.action_space.high.tolist()
         self._needs_reset = True
 
     # ------------------------------------------------------------------ setup
@@ -169,11 +172,13 @@ class SceneSenseExploreEnv(gym.Env):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (2,):
             raise ValueError(f"{self.action_type} action must have shape (2,), got {a.shape}")
-        if not np.isfinite(a).all():
-            raise ValueError(f"action must be finite, got {a.tolist()}")
+        values = a.tolist()  # two floats: Python compares them faster than numpy does
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError(f"action must be finite, got {values}")
         space = self.action_space
-        if np.any(a < space.low - 1e-6) or np.any(a > space.high + 1e-6):
-            raise ValueError(f"action {a.tolist()} is outside {space}")
+        bounds = zip(self._low, values, self._high, strict=True)
+        if not all(lo - 1e-6 <= v <= hi + 1e-6 for lo, v, hi in bounds):
+            raise ValueError(f"action {values} is outside {space}")
 
     def step(self, action):
         if self._needs_reset:

@@ -13,7 +13,7 @@ import numpy as np
 
 from scenesense_explore.mapping.raycast import (
     apply_updates,
-    classify,
+    classify_into,
     depth_to_rays,
     points_to_rays,
     select_rays,
@@ -34,8 +34,10 @@ def column_states(states: np.ndarray) -> np.ndarray:
 
 
 @functools.cache
-def _directions(camera: CameraConfig) -> np.ndarray:
-    return np.ascontiguousarray(camera.camera_directions().reshape(-1, 3))
+def _directions(camera: CameraConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Camera-frame pixel directions (H * W, 3) and their lengths."""
+    dirs = np.ascontiguousarray(camera.camera_directions().reshape(-1, 3))
+    return dirs, np.linalg.norm(dirs, axis=1)
 
 
 def _logit(p: float) -> float:
@@ -171,8 +173,8 @@ class OccupancyMap:
             raise ValueError("rotation must be a finite 3 x 3 matrix")
         origin = self._check_origin(position)
         rays = depth_to_rays(
-            depth, _directions(camera), rotation, origin, self.config.max_range,
-            self.voxel_size, self.config.hit_nudge,
+            np.ascontiguousarray(depth), *_directions(camera), rotation, origin,
+            self.config.max_range, self.voxel_size, self.config.hit_nudge,
         )  # fmt: skip
         if rays[-1]:
             raise ValueError(f"depth image has {rays[-1]} negative values; expected metres >= 0")
@@ -212,8 +214,12 @@ class OccupancyMap:
         return self.integrate_depth(frame.depth, frame.position, frame.rotation, frame.config)
 
     # ------------------------------------------------------------------ queries
-    def _classify(self, logodds: np.ndarray) -> np.ndarray:
-        return classify(np.ascontiguousarray(logodds), np.float32(self._l_thresh))
+    def _classify(self, logodds: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """States of a block of log-odds (or of a 1-D list of them), into ``out`` if given."""
+        block = logodds.reshape(-1, 1, 1) if logodds.ndim == 1 else logodds
+        states = np.empty(block.shape, np.int8) if out is None else out
+        classify_into(block, np.float32(self._l_thresh), states)
+        return states.reshape(logodds.shape)
 
     def states(self) -> tuple[np.ndarray, np.ndarray]:
         """The whole allocated block as int8 states (-1 unknown, 0 free, 1 occupied) and the
@@ -244,9 +250,8 @@ class OccupancyMap:
         if np.any(b <= a):
             return out
         src = self.logodds[tuple(slice(s, e) for s, e in zip(a - lo, b - lo, strict=True))]
-        out[tuple(slice(s, e) for s, e in zip(a - first_key, b - first_key, strict=True))] = (
-            self._classify(src)
-        )
+        dst = out[tuple(slice(s, e) for s, e in zip(a - first_key, b - first_key, strict=True))]
+        self._classify(src, out=dst)
         return out
 
     def crop_first_key(

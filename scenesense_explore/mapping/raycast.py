@@ -41,46 +41,52 @@ def select_rays(end_keys, is_hit, lo, marks, trace_idx):  # pragma: no cover - n
 
 @numba.njit(cache=True)
 def trace_free(origin, ends, end_keys, trace_idx, n_trace, lo, voxel, free):  # pragma: no cover
-    """Mark every voxel strictly before each ray's endpoint voxel as traversed."""
+    """Mark every voxel strictly before each ray's endpoint voxel as traversed.
+
+    An axis whose last step towards the endpoint voxel is taken is closed (its next crossing
+    set to infinity), so the walk takes exactly the L1 distance in steps, never leaves the
+    box spanned by its two voxels, and ends in the endpoint voxel even where rounding would
+    have stepped past it: no bounds or end tests in the inner loop."""
     sx, sy, sz = free.shape
+    flat = free.reshape(-1)
+    inf = np.inf
+    ci0 = int(np.floor(origin[0] / voxel))
+    cj0 = int(np.floor(origin[1] / voxel))
+    ck0 = int(np.floor(origin[2] / voxel))
+    start = ((ci0 - lo[0]) * sy + (cj0 - lo[1])) * sz + (ck0 - lo[2])
     for t in range(n_trace):
         r = trace_idx[t]
         d0 = ends[r, 0] - origin[0]
         d1 = ends[r, 1] - origin[1]
         d2 = ends[r, 2] - origin[2]
-        ci = int(np.floor(origin[0] / voxel))
-        cj = int(np.floor(origin[1] / voxel))
-        ck = int(np.floor(origin[2] / voxel))
-        ei, ej, ek = end_keys[r, 0], end_keys[r, 1], end_keys[r, 2]
-        si = 1 if d0 > 0 else -1
-        sj = 1 if d1 > 0 else -1
-        sk = 1 if d2 > 0 else -1
-        inf = 1e30
+        ni = end_keys[r, 0] - ci0
+        nj = end_keys[r, 1] - cj0
+        nk = end_keys[r, 2] - ck0
+        si = sy * sz if ni > 0 else -sy * sz
+        sj = sz if nj > 0 else -sz
+        sk = 1 if nk > 0 else -1
+        ni, nj, nk = abs(ni), abs(nj), abs(nk)
         tdi = abs(voxel / d0) if d0 != 0 else inf
         tdj = abs(voxel / d1) if d1 != 0 else inf
         tdk = abs(voxel / d2) if d2 != 0 else inf
-        bi = (ci + (1 if si > 0 else 0)) * voxel
-        bj = (cj + (1 if sj > 0 else 0)) * voxel
-        bk = (ck + (1 if sk > 0 else 0)) * voxel
-        tmi = (bi - origin[0]) / d0 if d0 != 0 else inf
-        tmj = (bj - origin[1]) / d1 if d1 != 0 else inf
-        tmk = (bk - origin[2]) / d2 if d2 != 0 else inf
-        steps = abs(ei - ci) + abs(ej - cj) + abs(ek - ck)
-        for _ in range(steps + 1):
-            if ci == ei and cj == ej and ck == ek:
-                break
-            i, j, k = ci - lo[0], cj - lo[1], ck - lo[2]
-            if 0 <= i < sx and 0 <= j < sy and 0 <= k < sz:
-                free[i, j, k] = 1
+        tmi = ((ci0 + (1 if d0 > 0 else 0)) * voxel - origin[0]) / d0 if ni else inf
+        tmj = ((cj0 + (1 if d1 > 0 else 0)) * voxel - origin[1]) / d1 if nj else inf
+        tmk = ((ck0 + (1 if d2 > 0 else 0)) * voxel - origin[2]) / d2 if nk else inf
+        idx = start
+        for _ in range(ni + nj + nk):
+            flat[idx] = 1
             if tmi < tmj and tmi < tmk:
-                ci += si
-                tmi += tdi
+                idx += si
+                ni -= 1
+                tmi = tmi + tdi if ni else inf
             elif tmj < tmk:
-                cj += sj
-                tmj += tdj
+                idx += sj
+                nj -= 1
+                tmj = tmj + tdj if nj else inf
             else:
-                ck += sk
-                tmk += tdk
+                idx += sk
+                nk -= 1
+                tmk = tmk + tdk if nk else inf
 
 
 @numba.njit(cache=True)
@@ -114,111 +120,91 @@ def apply_updates(logodds, marks, free, l_hit, l_miss, l_min, l_max, new_idx):  
     return hits, misses, new
 
 
+@numba.njit(cache=True, inline="always")
+def _end_of(x, y, z, dist, origin, max_range, voxel, nudge):  # pragma: no cover - numba
+    """Endpoint and endpoint key of a ray given as an offset (x, y, z) of length ``dist`` from
+    the sensor: truncated at max_range, or a hit moved ``nudge`` metres into its surface."""
+    hit = dist <= max_range
+    if not hit:
+        s = max_range / dist
+    elif nudge > 0.0 and dist > 0.0:
+        s = 1.0 + nudge / dist
+    else:
+        s = 1.0
+    x, y, z = x * s + origin[0], y * s + origin[1], z * s + origin[2]
+    kx = int(np.floor(x / voxel))
+    ky = int(np.floor(y / voxel))
+    kz = int(np.floor(z / voxel))
+    return x, y, z, kx, ky, kz, hit
+
+
 @numba.njit(cache=True)
-def _rays_from_offsets(offsets, valid, origin, max_range, voxel, nudge):  # pragma: no cover
-    """Endpoints (truncated at max_range; hits moved ``nudge`` metres further along the ray),
-    endpoint keys, hit flags and the key bounding box (sensor included) of rays given as
-    offsets from the sensor origin."""
-    n = offsets.shape[0]
-    ends = np.empty((n, 3))
-    keys = np.empty((n, 3), dtype=np.int64)
-    is_hit = np.empty(n, dtype=np.bool_)
-    ox, oy, oz = origin[0], origin[1], origin[2]
-    lo0 = hi0 = int(np.floor(ox / voxel))
-    lo1 = hi1 = int(np.floor(oy / voxel))
-    lo2 = hi2 = int(np.floor(oz / voxel))
-    r = 0
-    for i in range(n):
-        if not valid[i]:
+def _ray_arrays(n, origin, voxel):  # pragma: no cover - numba
+    """Empty endpoint, key and hit arrays for n rays, and a key box holding the sensor."""
+    kmin = np.floor(origin / voxel).astype(np.int64)
+    return np.empty((n, 3)), np.empty((n, 3), np.int64), np.empty(n, np.bool_), kmin, kmin.copy()
+
+
+@numba.njit(cache=True, inline="always")
+def _store(r, ray, ends, keys, is_hit, kmin, kmax):  # pragma: no cover - numba
+    x, y, z, kx, ky, kz, hit = ray
+    ends[r, 0], ends[r, 1], ends[r, 2] = x, y, z
+    keys[r, 0], keys[r, 1], keys[r, 2] = kx, ky, kz
+    is_hit[r] = hit
+    kmin[0], kmax[0] = min(kmin[0], kx), max(kmax[0], kx)
+    kmin[1], kmax[1] = min(kmin[1], ky), max(kmax[1], ky)
+    kmin[2], kmax[2] = min(kmin[2], kz), max(kmax[2], kz)
+
+
+@numba.njit(cache=True)
+def depth_to_rays(depth, dirs, norms, rot, origin, max_range, voxel, nudge):  # pragma: no cover
+    """Rays of the returns of a z-depth image: endpoints (truncated at max_range; hits moved
+    ``nudge`` metres into their surface), endpoint keys, hit flags, the key box (sensor
+    included), and the numbers of NaN/inf pixels (dropped) and of negative ones. ``dirs`` are
+    the camera-frame pixel directions and ``norms`` their lengths."""
+    flat = depth.reshape(-1)
+    ends, keys, is_hit, kmin, kmax = _ray_arrays(flat.size, origin, voxel)
+    r = dropped = negative = 0
+    for p in range(flat.size):
+        d = flat[p]
+        if d != d or d == np.inf or d == -np.inf:
+            dropped += 1
             continue
-        x, y, z = offsets[i, 0], offsets[i, 1], offsets[i, 2]
-        dist2 = x * x + y * y + z * z
-        hit = dist2 <= max_range * max_range
-        if not hit:
-            s = max_range / np.sqrt(dist2)
-            x, y, z = x * s, y * s, z * s
-        elif nudge > 0.0 and dist2 > 0.0:
-            s = 1.0 + nudge / np.sqrt(dist2)
-            x, y, z = x * s, y * s, z * s
-        x, y, z = x + ox, y + oy, z + oz
-        ends[r, 0], ends[r, 1], ends[r, 2] = x, y, z
-        k0 = int(np.floor(x / voxel))
-        k1 = int(np.floor(y / voxel))
-        k2 = int(np.floor(z / voxel))
-        keys[r, 0], keys[r, 1], keys[r, 2] = k0, k1, k2
-        lo0, hi0 = min(lo0, k0), max(hi0, k0)
-        lo1, hi1 = min(lo1, k1), max(hi1, k1)
-        lo2, hi2 = min(lo2, k2), max(hi2, k2)
-        is_hit[r] = hit
+        if d <= 0:
+            negative += d < 0
+            continue
+        cx, cy, cz = dirs[p, 0] * d, dirs[p, 1] * d, dirs[p, 2] * d
+        x = rot[0, 0] * cx + rot[0, 1] * cy + rot[0, 2] * cz
+        y = rot[1, 0] * cx + rot[1, 1] * cy + rot[1, 2] * cz
+        z = rot[2, 0] * cx + rot[2, 1] * cy + rot[2, 2] * cz
+        ray = _end_of(x, y, z, d * norms[p], origin, max_range, voxel, nudge)
+        _store(r, ray, ends, keys, is_hit, kmin, kmax)
         r += 1
-    kmin = np.array([lo0, lo1, lo2], dtype=np.int64)
-    kmax = np.array([hi0, hi1, hi2], dtype=np.int64)
-    return ends[:r], keys[:r], is_hit[:r], kmin, kmax
-
-
-@numba.njit(cache=True)
-def _depth_offsets(depth, dirs, rot):  # pragma: no cover - numba
-    """Sensor-frame-to-world offsets of every pixel with a positive finite depth."""
-    h, w = depth.shape
-    offsets = np.empty((h * w, 3))
-    valid = np.zeros(h * w, dtype=np.bool_)
-    dropped = 0
-    negative = 0
-    for v in range(h):
-        for u in range(w):
-            d = depth[v, u]
-            if d != d or d == np.inf or d == -np.inf:
-                dropped += 1
-                continue
-            if d <= 0:
-                negative += d < 0
-                continue
-            p = v * w + u
-            cx, cy, cz = dirs[p, 0] * d, dirs[p, 1] * d, dirs[p, 2] * d
-            offsets[p, 0] = rot[0, 0] * cx + rot[0, 1] * cy + rot[0, 2] * cz
-            offsets[p, 1] = rot[1, 0] * cx + rot[1, 1] * cy + rot[1, 2] * cz
-            offsets[p, 2] = rot[2, 0] * cx + rot[2, 1] * cy + rot[2, 2] * cz
-            valid[p] = True
-    return offsets, valid, dropped, negative
-
-
-@numba.njit(cache=True)
-def depth_to_rays(depth, dirs, rot, origin, max_range, voxel, nudge):  # pragma: no cover
-    """Rays of the returns of a z-depth image (see ``_rays_from_offsets``), plus the number of
-    NaN/inf pixels (dropped) and of negative ones."""
-    offsets, valid, dropped, negative = _depth_offsets(depth, dirs, rot)
-    ends, keys, is_hit, kmin, kmax = _rays_from_offsets(
-        offsets, valid, origin, max_range, voxel, nudge
-    )
-    return ends, keys, is_hit, kmin, kmax, dropped, negative
+    return ends[:r], keys[:r], is_hit[:r], kmin, kmax, dropped, negative
 
 
 @numba.njit(cache=True)
 def points_to_rays(points, origin, max_range, voxel, nudge):  # pragma: no cover - numba
     """As ``depth_to_rays`` for world points (N, 3); non-finite points are dropped."""
-    n = points.shape[0]
-    offsets = np.empty((n, 3))
-    valid = np.zeros(n, dtype=np.bool_)
-    dropped = 0
-    for i in range(n):
-        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+    ends, keys, is_hit, kmin, kmax = _ray_arrays(points.shape[0], origin, voxel)
+    r = dropped = 0
+    for i in range(points.shape[0]):
+        x, y, z = points[i, 0] - origin[0], points[i, 1] - origin[1], points[i, 2] - origin[2]
         if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
             dropped += 1
             continue
-        offsets[i, 0], offsets[i, 1], offsets[i, 2] = x - origin[0], y - origin[1], z - origin[2]
-        valid[i] = True
-    ends, keys, is_hit, kmin, kmax = _rays_from_offsets(
-        offsets, valid, origin, max_range, voxel, nudge
-    )
-    return ends, keys, is_hit, kmin, kmax, dropped, 0
+        ray = _end_of(x, y, z, np.sqrt(x * x + y * y + z * z), origin, max_range, voxel, nudge)
+        _store(r, ray, ends, keys, is_hit, kmin, kmax)
+        r += 1
+    return ends[:r], keys[:r], is_hit[:r], kmin, kmax, dropped, 0
 
 
 @numba.njit(cache=True)
-def classify(logodds, threshold):  # pragma: no cover - numba
-    """int8 states of log-odds voxels: -1 unknown (NaN), 1 above threshold, else 0."""
-    flat = logodds.ravel()
-    out = np.empty(flat.size, dtype=np.int8)
-    for i in range(flat.size):
-        v = flat[i]
-        out[i] = -1 if v != v else (1 if v > threshold else 0)
-    return out.reshape(logodds.shape)
+def classify_into(logodds, threshold, out):  # pragma: no cover - numba
+    """int8 states of a 3-D block of log-odds voxels (any strides), written into ``out``:
+    -1 unknown (NaN), 1 above threshold, else 0."""
+    for i in range(logodds.shape[0]):
+        for j in range(logodds.shape[1]):
+            for k in range(logodds.shape[2]):
+                v = logodds[i, j, k]
+                out[i, j, k] = -1 if v != v else (1 if v > threshold else 0)

@@ -1,4 +1,8 @@
-"""A pinhole RGB-D camera over a house mesh, by Open3D ray casting on the CPU."""
+"""A pinhole RGB-D camera over a house mesh, by Open3D ray casting on the CPU.
+
+Floors and ceilings made of a few scene-spanning horizontal triangles are intersected in
+closed form instead: in Open3D's BVH every ray would pay for them (0.2 of 0.9 ms per 128 px
+frame of a procedural house), while the test against a plane costs a few nanoseconds."""
 
 from __future__ import annotations
 
@@ -22,25 +26,77 @@ def _fill_rays(rays, dirs, rot, position):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True)
-def _shade(t_hit, prim, normals, rays, inv_norm, colors, max_range):  # pragma: no cover
-    """Depth (0 beyond range) and Lambert-shaded colour under a headlight."""
+def _shade(  # pragma: no cover - numba
+    t_hit, prim, normals, rays, inv_norm, colors, planar, below, planar_colors, max_range
+):
+    """Depth (0 beyond range) and Lambert-shaded colour under a headlight. Open3D's hits are
+    merged with those of the ``planar`` horizontal triangles, intersected here in closed form:
+    rows of (z, then three edge lines a, b, c with a x + b y + c >= 0 inside), sorted by z, of
+    which the first ``below`` lie under the camera (all rays share its origin)."""
     n = t_hit.shape[0]
     depth = np.empty(n, dtype=np.float32)
     rgb = np.empty((n, 3), dtype=np.uint8)
+    ox, oy, oz = rays[0, 0], rays[0, 1], rays[0, 2]
     for r in range(n):
         t = t_hit[r]
+        dx, dy, dz = rays[r, 3], rays[r, 4], rays[r, 5]
+        plane = -1
+        if dz != 0.0:  # nearest plane first, so the first hit or farther plane ends the scan
+            first, stop, step = (below - 1, -1, -1) if dz < 0.0 else (below, planar.shape[0], 1)
+            for q in range(first, stop, step):
+                tq = (planar[q, 0] - oz) / dz
+                if tq >= t:
+                    break
+                px, py = ox + tq * dx, oy + tq * dy
+                e = planar[q]
+                if (e[1] * px + e[2] * py + e[3] >= 0.0 and e[4] * px + e[5] * py + e[6] >= 0.0
+                        and e[7] * px + e[8] * py + e[9] >= 0.0):  # fmt: skip
+                    t, plane = tq, q
+                    break
         if t <= max_range:
             depth[r] = t
-            cos = abs(normals[r, 0] * rays[r, 3] + normals[r, 1] * rays[r, 4]
-                      + normals[r, 2] * rays[r, 5]) * inv_norm[r]  # fmt: skip
+            if plane >= 0:
+                cos = abs(dz) * inv_norm[r]
+                color = planar_colors[plane]
+            else:
+                nx, ny, nz = normals[r, 0], normals[r, 1], normals[r, 2]
+                cos = abs(nx * dx + ny * dy + nz * dz) * inv_norm[r]
+                color = colors[prim[r]]
             shade = (0.3 + 0.7 * cos) * 255.0
-            f = prim[r]
             for c in range(3):
-                rgb[r, c] = np.uint8(min(255.0, colors[f, c] * shade))
+                rgb[r, c] = np.uint8(min(255.0, color[c] * shade))
         else:
             depth[r] = 0.0
             rgb[r, 0] = rgb[r, 1] = rgb[r, 2] = 0
     return depth, rgb
+
+
+def spanning_horizontal_faces(mesh: TriangleMesh, fraction: float = 0.25) -> np.ndarray:
+    """Mask of the horizontal faces whose area is at least ``fraction`` of the mesh's xy
+    bounding box: a floor or ceiling made of a few huge triangles. Their bounds overlap every
+    node of a BVH, so each ray pays for them; a closed-form test is cheaper."""
+    if len(mesh.faces) == 0:
+        return np.zeros(0, dtype=bool)
+    tri = mesh.vertices[mesh.faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area_xy = np.abs(cross[:, 2]) / 2
+    flat = (np.abs(tri[:, :, 2] - tri[:, :1, 2]) == 0).all(axis=1)
+    (x0, y0, _), (x1, y1, _) = mesh.bounds
+    return flat & (area_xy > 0) & (area_xy >= fraction * (x1 - x0) * (y1 - y0))
+
+
+def _planar_rows(tri: np.ndarray) -> np.ndarray:
+    """(K, 10) rows for ``_shade``: each triangle's height and its three inward edge lines."""
+    rows = np.empty((len(tri), 10))
+    for q, (a, b, c) in enumerate(tri[:, :, :2]):
+        sign = np.sign((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+        rows[q, 0] = tri[q, 0, 2]
+        for e, (p0, p1) in enumerate(((a, b), (b, c), (c, a))):
+            # (p1 - p0) x (p - p0) >= 0 on the inner side of a counter-clockwise triangle
+            rows[q, 1 + 3 * e : 4 + 3 * e] = sign * np.array(
+                [-(p1[1] - p0[1]), p1[0] - p0[0], (p1[1] - p0[1]) * p0[0] - (p1[0] - p0[0]) * p0[1]]
+            )
+    return rows
 
 
 @dataclass(frozen=True)
@@ -120,21 +176,44 @@ class RGBDCamera:
     """Renders RGB-D frames of one mesh. Build it inside each worker process: the Open3D
     scene it holds cannot be pickled."""
 
-    def __init__(self, mesh: TriangleMesh, config: CameraConfig | None = None) -> None:
+    def __init__(
+        self,
+        mesh: TriangleMesh,
+        config: CameraConfig | None = None,
+        closed_form_planes: bool = True,
+    ) -> None:
+        """``closed_form_planes``: intersect scene-spanning horizontal faces in closed form (the
+        same image, faster); False sends every face to Open3D."""
         import open3d as o3d
 
         self.config = config or CameraConfig()
-        self._o3d = o3d
+        planar = spanning_horizontal_faces(mesh) & closed_form_planes
+        faces = mesh.faces[~planar]
         self._scene = o3d.t.geometry.RaycastingScene()
-        self._scene.add_triangles(
-            o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-            o3d.core.Tensor(mesh.faces.astype(np.uint32)),
-        )
-        self._colors = np.ascontiguousarray(mesh.face_colors, dtype=np.float32)
+        if len(faces):
+            self._scene.add_triangles(
+                o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+                o3d.core.Tensor(faces.astype(np.uint32)),
+            )
+        colors = np.asarray(mesh.face_colors, dtype=np.float32)
+        self._colors = np.ascontiguousarray(colors[~planar])
+        tri = mesh.vertices[mesh.faces[planar]]
+        order = np.argsort(tri[:, 0, 2], kind="stable")
+        self._planar = _planar_rows(tri[order])
+        self._planar_colors = np.ascontiguousarray(colors[planar][order])
         self._dirs = np.ascontiguousarray(self.config.camera_directions().reshape(-1, 3))
         self._inv_norm = (1.0 / np.linalg.norm(self._dirs, axis=1)).astype(np.float32)
         self._rays = np.empty((len(self._dirs), 6), dtype=np.float32)
         self._rays_tensor = o3d.core.Tensor.from_numpy(self._rays)  # shares memory
+        self._misses = np.full(len(self._dirs), np.inf, dtype=np.float32)
+        self._no_normals = np.zeros((len(self._dirs), 3), dtype=np.float32)
+
+    def cast(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Open3D's hits of the rays in ``self._rays``: distance, face index, face normal."""
+        if not len(self._colors):
+            return self._misses, self._misses.view(np.uint32), self._no_normals
+        hit = self._scene.cast_rays(self._rays_tensor)
+        return hit["t_hit"].numpy(), hit["primitive_ids"].numpy(), hit["primitive_normals"].numpy()
 
     def render(
         self, x: float, y: float, yaw: float, rng: np.random.Generator | None = None
@@ -147,10 +226,10 @@ class RGBDCamera:
         position = np.array([x, y, cfg.mount_height])
         rotation = camera_rotation(yaw, math.radians(cfg.pitch_deg))
         _fill_rays(self._rays, self._dirs, rotation, position)
-        hit = self._scene.cast_rays(self._rays_tensor)
         depth, rgb = _shade(
-            hit["t_hit"].numpy(), hit["primitive_ids"].numpy(), hit["primitive_normals"].numpy(),
-            self._rays, self._inv_norm, self._colors, np.float32(cfg.max_range),
+            *self.cast(), self._rays, self._inv_norm, self._colors, self._planar,
+            np.searchsorted(self._planar[:, 0], position[2]), self._planar_colors,
+            np.float32(cfg.max_range),
         )  # fmt: skip
         shape = (cfg.height, cfg.width)
         depth = depth.reshape(shape)
