@@ -156,7 +156,8 @@ class SceneSenseExploreEnv(gym.Env):
         self.sim_time = 0.0
         self.collisions = 0
         self.collision_time = 0.0
-        self.trajectory = [self.robot.pose]
+        self.pose = self.robot.pose
+        self.trajectory = [self.pose]
         self.overlays = {}
         self._needs_reset = False
         new_volume = self._observe()
@@ -188,7 +189,8 @@ class SceneSenseExploreEnv(gym.Env):
         self.sim_time += duration
         self.collisions += onsets
         self.collision_time += contact_s
-        self.trajectory.append(self.robot.pose)
+        self.pose = self.robot.pose
+        self.trajectory.append(self.pose)
         new_volume = self._observe()
         reward = new_volume - self.collision_penalty * contact_s
         terminated = self.coverage.fraction >= self.coverage_target
@@ -251,7 +253,7 @@ class SceneSenseExploreEnv(gym.Env):
 
     # ------------------------------------------------------------------ sensing
     def _observe(self) -> float:
-        x, y, yaw = self.robot.pose
+        x, y, yaw = self.pose
         self.frame = self.camera.render(x, y, yaw, rng=self.np_random)
         stats = self.map.integrate(self.frame)
         self.coverage.update(stats.new_keys)
@@ -265,9 +267,9 @@ class SceneSenseExploreEnv(gym.Env):
         if "depth" in keys:
             obs["depth"] = self.frame.depth
         if "pose" in keys:
-            obs["pose"] = self.robot.pose.astype(np.float32)
+            obs["pose"] = self.pose.astype(np.float32)
         if "local_map" in keys:
-            obs["local_map"] = self.map.crop(self.robot.pose[:2], self.crop_shape)
+            obs["local_map"] = self.map.crop(self.pose[:2], self.crop_shape)
         return obs
 
     def _info(self, new_volume: float) -> dict[str, Any]:
@@ -277,7 +279,7 @@ class SceneSenseExploreEnv(gym.Env):
             "new_volume_m3": new_volume,
             "collisions": self.collisions,
             "collision_time_s": self.collision_time,
-            "pose": self.robot.pose,
+            "pose": self.pose.copy(),
             "sim_time_s": self.sim_time,
             "house": self.house.name,
         }

@@ -121,10 +121,8 @@ class Robot:
 
     def in_contact(self) -> bool:
         """True while the base penetrates a wall or a piece of furniture."""
-        return any(
-            self._base in (c.geom1, c.geom2) and c.dist < 0
-            for c in self.data.contact[: self.data.ncon]
-        )
+        contacts = self.data.contact  # arrays over the ncon active contacts
+        return bool(np.any((contacts.geom == self._base).any(axis=1) & (contacts.dist < 0)))
 
     def step(self, linear: float, angular: float, duration: float) -> tuple[float, int, float]:
         """Track a body-frame velocity command for ``duration`` seconds, rounded to whole

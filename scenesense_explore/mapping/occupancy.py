@@ -12,12 +12,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenesense_explore.mapping.raycast import (
-    apply_updates,
     classify_into,
+    classify_window,
     depth_to_rays,
+    insert_scan,
     points_to_rays,
-    select_rays,
-    trace_free,
 )
 from scenesense_explore.sensors.camera import CameraConfig, Frame
 
@@ -192,22 +191,14 @@ class OccupancyMap:
     ) -> IntegrationStats:
         if len(ends) == 0:
             return IntegrationStats(0, dropped, 0, 0, 0, 0, np.zeros((0, 3), np.int64))
-        self._ensure(kmin, kmax)
-        shape = tuple(kmax - kmin + 1)
-        marks = np.zeros(shape, dtype=np.uint8)
-        free = np.zeros(shape, dtype=np.uint8)
-        trace_idx = np.empty(len(ends), dtype=np.int64)
-        n_trace = select_rays(end_keys, is_hit, kmin, marks, trace_idx)
-        trace_free(origin, ends, end_keys, trace_idx, n_trace, kmin, self.voxel_size, free)
-        o = kmin - self.lo
-        view = self.logodds[o[0] : o[0] + shape[0], o[1] : o[1] + shape[1], o[2] : o[2] + shape[2]]
-        new_idx = np.empty((marks.size, 3), dtype=np.int64)  # untouched pages cost nothing
-        hits, misses, new = apply_updates(
-            view, marks, free, self._l_hit, self._l_miss, self._l_min, self._l_max, new_idx
-        )
-        new_keys = new_idx[:new] + kmin
+        args = (origin, ends, end_keys, is_hit, kmin, kmax, self.voxel_size)
+        params = (self._l_hit, self._l_miss, self._l_min, self._l_max)
+        traced, hits, misses, new, new_keys = insert_scan(*args, self.logodds, self.lo, *params)
+        if traced < 0:  # the scan reaches beyond the block: grow it, then insert
+            self._ensure(kmin, kmax)
+            traced, hits, misses, new, new_keys = insert_scan(*args, self.logodds, self.lo, *params)
         self.scans += 1
-        return IntegrationStats(len(ends), dropped, int(n_trace), hits, misses, new, new_keys)
+        return IntegrationStats(len(ends), dropped, traced, hits, misses, new, new_keys)
 
     def integrate(self, frame: Frame) -> IntegrationStats:
         """Insert a camera frame."""
@@ -242,16 +233,9 @@ class OccupancyMap:
 
     def crop_keys(self, first_key: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
         """Exact copy of the states of keys first_key .. first_key + shape; outside is unknown."""
-        first_key = np.asarray(first_key, dtype=np.int64)
-        out = np.full(shape, UNKNOWN, dtype=np.int8)
-        lo, hi = self.bounds_keys
-        a = np.maximum(first_key, lo)
-        b = np.minimum(first_key + np.array(shape), hi)
-        if np.any(b <= a):
-            return out
-        src = self.logodds[tuple(slice(s, e) for s, e in zip(a - lo, b - lo, strict=True))]
-        dst = out[tuple(slice(s, e) for s, e in zip(a - first_key, b - first_key, strict=True))]
-        self._classify(src, out=dst)
+        out = np.empty(shape, dtype=np.int8)
+        first_key = np.asarray(first_key, dtype=np.int64).reshape(3)
+        classify_window(self.logodds, self.lo, first_key, np.float32(self._l_thresh), out)
         return out
 
     def crop_first_key(

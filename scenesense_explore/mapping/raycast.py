@@ -120,6 +120,29 @@ def apply_updates(logodds, marks, free, l_hit, l_miss, l_min, l_max, new_idx):  
     return hits, misses, new
 
 
+@numba.njit(cache=True)
+def insert_scan(
+    origin, ends, end_keys, is_hit, kmin, kmax, voxel, logodds, lo, l_hit, l_miss, l_min, l_max
+):  # pragma: no cover
+    """One scan into a log-odds block whose first voxel has key ``lo``: select, trace, update.
+    Returns (rays traced, hits, misses, newly observed, their keys), or a trace count of -1,
+    with the block untouched, when it does not hold keys kmin..kmax."""
+    for a in range(3):
+        if kmin[a] < lo[a] or kmax[a] >= lo[a] + logodds.shape[a]:
+            return -1, 0, 0, 0, np.empty((0, 3), dtype=np.int64)  # the block must grow first
+    shape = (kmax[0] - kmin[0] + 1, kmax[1] - kmin[1] + 1, kmax[2] - kmin[2] + 1)
+    marks = np.zeros(shape, dtype=np.uint8)
+    free = np.zeros(shape, dtype=np.uint8)
+    trace_idx = np.empty(ends.shape[0], dtype=np.int64)
+    n_trace = select_rays(end_keys, is_hit, kmin, marks, trace_idx)
+    trace_free(origin, ends, end_keys, trace_idx, n_trace, kmin, voxel, free)
+    o0, o1, o2 = kmin[0] - lo[0], kmin[1] - lo[1], kmin[2] - lo[2]
+    view = logodds[o0 : o0 + shape[0], o1 : o1 + shape[1], o2 : o2 + shape[2]]
+    new_idx = np.empty((marks.size, 3), dtype=np.int64)  # untouched pages cost nothing
+    hits, misses, new = apply_updates(view, marks, free, l_hit, l_miss, l_min, l_max, new_idx)
+    return n_trace, hits, misses, new, new_idx[:new] + kmin
+
+
 @numba.njit(cache=True, inline="always")
 def _end_of(x, y, z, dist, origin, max_range, voxel, nudge):  # pragma: no cover - numba
     """Endpoint and endpoint key of a ray given as an offset (x, y, z) of length ``dist`` from
@@ -208,3 +231,20 @@ def classify_into(logodds, threshold, out):  # pragma: no cover - numba
             for k in range(logodds.shape[2]):
                 v = logodds[i, j, k]
                 out[i, j, k] = -1 if v != v else (1 if v > threshold else 0)
+
+
+@numba.njit(cache=True)
+def classify_window(logodds, lo, first_key, threshold, out):  # pragma: no cover - numba
+    """States of the keys first_key .. first_key + out.shape into ``out``: classified where
+    the block (first key ``lo``) holds them, unknown (-1) elsewhere."""
+    out[:] = -1
+    a = np.maximum(first_key, lo)
+    b = np.minimum(first_key + np.array(out.shape), lo + np.array(logodds.shape))
+    if (b <= a).any():
+        return
+    src = logodds[
+        a[0] - lo[0] : b[0] - lo[0], a[1] - lo[1] : b[1] - lo[1], a[2] - lo[2] : b[2] - lo[2]
+    ]
+    dst = out[a[0] - first_key[0] : b[0] - first_key[0], a[1] - first_key[1] : b[1] - first_key[1],
+              a[2] - first_key[2] : b[2] - first_key[2]]  # fmt: skip
+    classify_into(src, threshold, dst)

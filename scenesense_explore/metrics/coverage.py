@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from scipy import ndimage
 
@@ -29,6 +30,23 @@ def observable_mask(gt: GroundTruth, max_height: float = 2.3) -> tuple[np.ndarra
     return air | surface, floor_cells
 
 
+@numba.njit(cache=True)
+def _mark_observed(keys, key_lo, observable, observed, floor_cells, k_floor):  # pragma: no cover
+    """Mark the observable voxels among ``keys`` not yet observed; returns how many, and how
+    many of them are floor cells."""
+    seen = floor = 0
+    sx, sy, sz = observable.shape
+    for n in range(keys.shape[0]):
+        i, j, k = keys[n, 0] - key_lo[0], keys[n, 1] - key_lo[1], keys[n, 2] - key_lo[2]
+        if not (0 <= i < sx and 0 <= j < sy and 0 <= k < sz):
+            continue
+        if observable[i, j, k] and not observed[i, j, k]:
+            observed[i, j, k] = True
+            seen += 1
+            floor += k == k_floor and floor_cells[i, j]
+    return seen, floor
+
+
 class CoverageTracker:
     """Counts observed observable voxels as a map reports newly observed voxel keys."""
 
@@ -48,17 +66,13 @@ class CoverageTracker:
 
     def update(self, new_keys: np.ndarray) -> int:
         """Record newly observed voxel keys (N, 3); returns how many were observable."""
-        idx = np.asarray(new_keys, dtype=np.int64).reshape(-1, 3) - self.key_lo
-        inside = np.all((idx >= 0) & (idx < np.array(self.observable.shape)), axis=1)
-        idx = idx[inside]
-        sel = self.observable[idx[:, 0], idx[:, 1], idx[:, 2]]
-        sel &= ~self.observed[idx[:, 0], idx[:, 1], idx[:, 2]]
-        idx = idx[sel]
-        self.observed[idx[:, 0], idx[:, 1], idx[:, 2]] = True
-        floor = idx[idx[:, 2] == self._k_floor]
-        self.floor_count += int(self.floor_cells[floor[:, 0], floor[:, 1]].sum())
-        self.count += len(idx)
-        return len(idx)
+        keys = np.ascontiguousarray(new_keys, dtype=np.int64).reshape(-1, 3)
+        seen, floor = _mark_observed(
+            keys, self.key_lo, self.observable, self.observed, self.floor_cells, self._k_floor
+        )
+        self.count += seen
+        self.floor_count += floor
+        return seen
 
     @property
     def fraction(self) -> float:

@@ -31,42 +31,53 @@ def _shade(  # pragma: no cover - numba
 ):
     """Depth (0 beyond range) and Lambert-shaded colour under a headlight. Open3D's hits are
     merged with those of the ``planar`` horizontal triangles, intersected here in closed form:
-    rows of (z, then three edge lines a, b, c with a x + b y + c >= 0 inside), sorted by z, of
-    which the first ``below`` lie under the camera (all rays share its origin)."""
+    rows of (z, then three edge lines a, b, c with a x + b y + c >= 0 inside), sorted by z,
+    of which the first ``below`` lie under the camera (all rays share its origin). Rows are
+    tried nearest first, so the first hit, or the first plane beyond Open3D's hit, ends the
+    search. (Scalars only in the loop: selecting or passing arrays there costs refcounts.)"""
     n = t_hit.shape[0]
     depth = np.empty(n, dtype=np.float32)
     rgb = np.empty((n, 3), dtype=np.uint8)
     ox, oy, oz = rays[0, 0], rays[0, 1], rays[0, 2]
+    one, ambient, diffuse, white = np.float32(1), np.float32(0.3), np.float32(0.7), np.float32(255)
     for r in range(n):
         t = t_hit[r]
         dx, dy, dz = rays[r, 3], rays[r, 4], rays[r, 5]
         plane = -1
-        if dz != 0.0:  # nearest plane first, so the first hit or farther plane ends the scan
-            first, stop, step = (below - 1, -1, -1) if dz < 0.0 else (below, planar.shape[0], 1)
-            for q in range(first, stop, step):
-                tq = (planar[q, 0] - oz) / dz
+        q, stop, step = (below - 1, -1, -1) if dz < 0 else (below, planar.shape[0], 1)
+        if dz != 0:
+            inv_dz = one / dz
+            while q != stop:
+                tq = (planar[q, 0] - oz) * inv_dz
                 if tq >= t:
                     break
                 px, py = ox + tq * dx, oy + tq * dy
-                e = planar[q]
-                if (e[1] * px + e[2] * py + e[3] >= 0.0 and e[4] * px + e[5] * py + e[6] >= 0.0
-                        and e[7] * px + e[8] * py + e[9] >= 0.0):  # fmt: skip
+                if (planar[q, 1] * px + planar[q, 2] * py + planar[q, 3] >= 0
+                        and planar[q, 4] * px + planar[q, 5] * py + planar[q, 6] >= 0
+                        and planar[q, 7] * px + planar[q, 8] * py + planar[q, 9] >= 0):  # fmt: skip
                     t, plane = tq, q
                     break
+                q += step
         if t <= max_range:
             depth[r] = t
             if plane >= 0:
                 cos = abs(dz) * inv_norm[r]
-                color = planar_colors[plane]
+                c0, c1, c2 = (
+                    planar_colors[plane, 0],
+                    planar_colors[plane, 1],
+                    planar_colors[plane, 2],
+                )
             else:
                 nx, ny, nz = normals[r, 0], normals[r, 1], normals[r, 2]
                 cos = abs(nx * dx + ny * dy + nz * dz) * inv_norm[r]
-                color = colors[prim[r]]
-            shade = (0.3 + 0.7 * cos) * 255.0
-            for c in range(3):
-                rgb[r, c] = np.uint8(min(255.0, color[c] * shade))
+                f = prim[r]
+                c0, c1, c2 = colors[f, 0], colors[f, 1], colors[f, 2]
+            shade = (ambient + diffuse * cos) * white
+            rgb[r, 0] = np.uint8(min(white, c0 * shade))
+            rgb[r, 1] = np.uint8(min(white, c1 * shade))
+            rgb[r, 2] = np.uint8(min(white, c2 * shade))
         else:
-            depth[r] = 0.0
+            depth[r] = 0
             rgb[r, 0] = rgb[r, 1] = rgb[r, 2] = 0
     return depth, rgb
 
@@ -201,6 +212,7 @@ class RGBDCamera:
         order = np.argsort(tri[:, 0, 2], kind="stable")
         self._planar = _planar_rows(tri[order])
         self._planar_colors = np.ascontiguousarray(colors[planar][order])
+        self._below = int(np.searchsorted(self._planar[:, 0], self.config.mount_height))
         self._dirs = np.ascontiguousarray(self.config.camera_directions().reshape(-1, 3))
         self._inv_norm = (1.0 / np.linalg.norm(self._dirs, axis=1)).astype(np.float32)
         self._rays = np.empty((len(self._dirs), 6), dtype=np.float32)
@@ -220,16 +232,14 @@ class RGBDCamera:
     ) -> Frame:
         """The frame seen from robot pose (x, y, yaw); ``rng`` drives the noise models."""
         cfg = self.config
-        pose = np.array([x, y, yaw], dtype=float)
-        if not np.isfinite(pose).all():
-            raise ValueError(f"camera pose must be finite, got {pose.tolist()}")
+        if not all(map(math.isfinite, (x, y, yaw))):
+            raise ValueError(f"camera pose must be finite, got {[x, y, yaw]}")
         position = np.array([x, y, cfg.mount_height])
         rotation = camera_rotation(yaw, math.radians(cfg.pitch_deg))
         _fill_rays(self._rays, self._dirs, rotation, position)
         depth, rgb = _shade(
             *self.cast(), self._rays, self._inv_norm, self._colors, self._planar,
-            np.searchsorted(self._planar[:, 0], position[2]), self._planar_colors,
-            np.float32(cfg.max_range),
+            self._below, self._planar_colors, np.float32(cfg.max_range),
         )  # fmt: skip
         shape = (cfg.height, cfg.width)
         depth = depth.reshape(shape)
