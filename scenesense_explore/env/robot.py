@@ -98,7 +98,9 @@ class Robot:
         self.config = config or RobotConfig()
         self.model = build_model(house, self.config)
         self.data = mujoco.MjData(self.model)
-        self._base = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "base")
+        base = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "base")
+        if not (self.model.geom_bodyid[np.arange(self.model.ngeom) != base] == 0).all():
+            raise RuntimeError("every geom but the robot's base must belong to the world body")
         self.command = np.zeros(2)  # current (linear, angular) command after rate limits
         self.touching = False  # in contact at the end of the last physics step
 
@@ -121,8 +123,9 @@ class Robot:
 
     def in_contact(self) -> bool:
         """True while the base penetrates a wall or a piece of furniture."""
-        contacts = self.data.contact  # arrays over the ncon active contacts
-        return bool(np.any((contacts.geom == self._base).any(axis=1) & (contacts.dist < 0)))
+        # Every contact is the base's: the house's geoms all belong to the world body, whose
+        # geoms MuJoCo never collides with each other (checked when the model is built).
+        return bool((self.data.contact.dist < 0).any())
 
     def step(self, linear: float, angular: float, duration: float) -> tuple[float, int, float]:
         """Track a body-frame velocity command for ``duration`` seconds, rounded to whole
