@@ -26,24 +26,25 @@ def _fill_rays(rays, dirs, rot, position):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True)
-def _shade(  # pragma: no cover - numba
-    t_hit, prim, normals, rays, inv_norm, colors, planar, below, planar_colors, max_range
-):
-    """Depth (0 beyond range) and Lambert-shaded colour under a headlight. Open3D's hits are
-    merged with those of the ``planar`` horizontal triangles, intersected here in closed form:
-    rows of (z, then three edge lines a, b, c with a x + b y + c >= 0 inside), sorted by z,
-    of which the first ``below`` lie under the camera (all rays share its origin). Rows are
-    tried nearest first, so the first hit, or the first plane beyond Open3D's hit, ends the
-    search. (Scalars only in the loop: selecting or passing arrays there costs refcounts.)"""
+def _shade(t_hit, prim, rays, inv_norm, faces, planar, below, max_range):  # pragma: no cover
+    """Depth (0 beyond range) and Lambert-shaded colour under a headlight.
+
+    ``faces`` holds each face's unit normal and colour (F, 6): Open3D's faces first, then the
+    ``planar`` horizontal triangles, which are intersected here in closed form: rows of (z,
+    then three edge lines a, b, c with a x + b y + c >= 0 inside), sorted by z, of which the
+    first ``below`` lie under the camera (all rays share its origin). Rows are tried nearest
+    first, so the first hit, or the first plane beyond Open3D's hit, ends the search. (Only
+    scalars in the loop: selecting or passing arrays there costs refcounts.)"""
     n = t_hit.shape[0]
     depth = np.empty(n, dtype=np.float32)
     rgb = np.empty((n, 3), dtype=np.uint8)
     ox, oy, oz = rays[0, 0], rays[0, 1], rays[0, 2]
+    first_planar = faces.shape[0] - planar.shape[0]
     one, ambient, diffuse, white = np.float32(1), np.float32(0.3), np.float32(0.7), np.float32(255)
     for r in range(n):
         t = t_hit[r]
+        f = prim[r]
         dx, dy, dz = rays[r, 3], rays[r, 4], rays[r, 5]
-        plane = -1
         q, stop, step = (below - 1, -1, -1) if dz < 0 else (below, planar.shape[0], 1)
         if dz != 0:
             inv_dz = one / dz
@@ -55,27 +56,16 @@ def _shade(  # pragma: no cover - numba
                 if (planar[q, 1] * px + planar[q, 2] * py + planar[q, 3] >= 0
                         and planar[q, 4] * px + planar[q, 5] * py + planar[q, 6] >= 0
                         and planar[q, 7] * px + planar[q, 8] * py + planar[q, 9] >= 0):  # fmt: skip
-                    t, plane = tq, q
+                    t, f = tq, first_planar + q
                     break
                 q += step
         if t <= max_range:
             depth[r] = t
-            if plane >= 0:
-                cos = abs(dz) * inv_norm[r]
-                c0, c1, c2 = (
-                    planar_colors[plane, 0],
-                    planar_colors[plane, 1],
-                    planar_colors[plane, 2],
-                )
-            else:
-                nx, ny, nz = normals[r, 0], normals[r, 1], normals[r, 2]
-                cos = abs(nx * dx + ny * dy + nz * dz) * inv_norm[r]
-                f = prim[r]
-                c0, c1, c2 = colors[f, 0], colors[f, 1], colors[f, 2]
+            cos = abs(faces[f, 0] * dx + faces[f, 1] * dy + faces[f, 2] * dz) * inv_norm[r]
             shade = (ambient + diffuse * cos) * white
-            rgb[r, 0] = np.uint8(min(white, c0 * shade))
-            rgb[r, 1] = np.uint8(min(white, c1 * shade))
-            rgb[r, 2] = np.uint8(min(white, c2 * shade))
+            rgb[r, 0] = np.uint8(min(white, faces[f, 3] * shade))
+            rgb[r, 1] = np.uint8(min(white, faces[f, 4] * shade))
+            rgb[r, 2] = np.uint8(min(white, faces[f, 5] * shade))
         else:
             depth[r] = 0
             rgb[r, 0] = rgb[r, 1] = rgb[r, 2] = 0
@@ -206,26 +196,25 @@ class RGBDCamera:
                 o3d.core.Tensor(mesh.vertices.astype(np.float32)),
                 o3d.core.Tensor(faces.astype(np.uint32)),
             )
-        colors = np.asarray(mesh.face_colors, dtype=np.float32)
-        self._colors = np.ascontiguousarray(colors[~planar])
         tri = mesh.vertices[mesh.faces[planar]]
         order = np.argsort(tri[:, 0, 2], kind="stable")
         self._planar = _planar_rows(tri[order])
-        self._planar_colors = np.ascontiguousarray(colors[planar][order])
         self._below = int(np.searchsorted(self._planar[:, 0], self.config.mount_height))
+        shading = np.hstack([mesh.face_normals(), mesh.face_colors]).astype(np.float32)
+        self._faces = np.ascontiguousarray(np.vstack([shading[~planar], shading[planar][order]]))
+        self._n_cast = len(faces)
         self._dirs = np.ascontiguousarray(self.config.camera_directions().reshape(-1, 3))
         self._inv_norm = (1.0 / np.linalg.norm(self._dirs, axis=1)).astype(np.float32)
         self._rays = np.empty((len(self._dirs), 6), dtype=np.float32)
         self._rays_tensor = o3d.core.Tensor.from_numpy(self._rays)  # shares memory
         self._misses = np.full(len(self._dirs), np.inf, dtype=np.float32)
-        self._no_normals = np.zeros((len(self._dirs), 3), dtype=np.float32)
 
-    def cast(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Open3D's hits of the rays in ``self._rays``: distance, face index, face normal."""
-        if not len(self._colors):
-            return self._misses, self._misses.view(np.uint32), self._no_normals
+    def cast(self) -> tuple[np.ndarray, np.ndarray]:
+        """Open3D's hits of the rays in ``self._rays``: distance and face index."""
+        if not self._n_cast:
+            return self._misses, self._misses.view(np.uint32)
         hit = self._scene.cast_rays(self._rays_tensor)
-        return hit["t_hit"].numpy(), hit["primitive_ids"].numpy(), hit["primitive_normals"].numpy()
+        return hit["t_hit"].numpy(), hit["primitive_ids"].numpy()
 
     def render(
         self, x: float, y: float, yaw: float, rng: np.random.Generator | None = None
@@ -238,8 +227,8 @@ class RGBDCamera:
         rotation = camera_rotation(yaw, math.radians(cfg.pitch_deg))
         _fill_rays(self._rays, self._dirs, rotation, position)
         depth, rgb = _shade(
-            *self.cast(), self._rays, self._inv_norm, self._colors, self._planar,
-            self._below, self._planar_colors, np.float32(cfg.max_range),
+            *self.cast(), self._rays, self._inv_norm, self._faces, self._planar, self._below,
+            np.float32(cfg.max_range),
         )  # fmt: skip
         shape = (cfg.height, cfg.width)
         depth = depth.reshape(shape)
