@@ -39,6 +39,11 @@ def select_rays(end_keys, is_hit, lo, marks, trace_idx):  # pragma: no cover - n
     return n_trace
 
 
+@numba.njit(cache=True, inline="always")
+def _most_steps_first(a, b):  # pragma: no cover - numba
+    return (b, a) if b[0] > a[0] else (a, b)
+
+
 @numba.njit(cache=True)
 def trace_free(origin, ends, end_keys, trace_idx, n_trace, lo, voxel, free):  # pragma: no cover
     """Mark every voxel strictly before each ray's endpoint voxel as traversed.
@@ -46,7 +51,8 @@ def trace_free(origin, ends, end_keys, trace_idx, n_trace, lo, voxel, free):  # 
     An axis whose last step towards the endpoint voxel is taken is closed (its next crossing
     set to infinity), so the walk takes exactly the L1 distance in steps, never leaves the
     box spanned by its two voxels, and ends in the endpoint voxel even where rounding would
-    have stepped past it: no bounds or end tests in the inner loop."""
+    have stepped past it: no bounds or end tests in the inner loop. (Where a ray meets a voxel
+    edge exactly, either neighbour is a voxel it touches.)"""
     sx, sy, sz = free.shape
     flat = free.reshape(-1)
     inf = np.inf
@@ -72,6 +78,12 @@ def trace_free(origin, ends, end_keys, trace_idx, n_trace, lo, voxel, free):  # 
         tmi = ((ci0 + (1 if d0 > 0 else 0)) * voxel - origin[0]) / d0 if ni else inf
         tmj = ((cj0 + (1 if d1 > 0 else 0)) * voxel - origin[1]) / d1 if nj else inf
         tmk = ((ck0 + (1 if d2 > 0 else 0)) * voxel - origin[2]) / d2 if nk else inf
+        # the axis with most steps goes first, where the first test is the one that passes
+        a, b, c = (ni, si, tdi, tmi), (nj, sj, tdj, tmj), (nk, sk, tdk, tmk)
+        a, b = _most_steps_first(a, b)
+        b, c = _most_steps_first(b, c)
+        a, b = _most_steps_first(a, b)
+        (ni, si, tdi, tmi), (nj, sj, tdj, tmj), (nk, sk, tdk, tmk) = a, b, c
         idx = start
         for _ in range(ni + nj + nk):
             flat[idx] = 1
