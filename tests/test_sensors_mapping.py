@@ -4,8 +4,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from scenesense_explore.houses import Box, boxes_to_mesh, generate_house, voxelize_boxes
+from scenesense_explore.houses.geometry import TriangleMesh
 from scenesense_explore.mapping import FREE, OCCUPIED, UNKNOWN, MapConfig, OccupancyMap
+from scenesense_explore.metrics.coverage import CoverageTracker
 from scenesense_explore.sensors import CameraConfig, RGBDCamera, camera_rotation
+from scenesense_explore.sensors.camera import spanning_horizontal_faces
 
 # A closed 4.1 m box room whose inner faces sit mid-voxel, so every return lands unambiguously.
 ROOM = [
@@ -334,3 +337,38 @@ def test_column_states_occupied_beats_free_beats_unknown():
     states[0, 0, [1, 2]] = [FREE, OCCUPIED]
     states[1, 0, 3] = FREE
     np.testing.assert_array_equal(column_states(states)[:, 0], [OCCUPIED, FREE, UNKNOWN])
+
+
+def test_a_mesh_of_only_spanning_planes_renders_without_open3d_faces():
+    quad = TriangleMesh(
+        np.array([[-5.0, -5, 0], [5, -5, 0], [5, 5, 0], [-5, 5, 0]]),
+        np.array([[0, 1, 2], [0, 2, 3]]),
+        np.full((2, 3), 0.5),
+    )
+    assert spanning_horizontal_faces(quad).all()
+    cam = RGBDCamera(quad, CameraConfig(width=16, height=16, mount_height=1.0, pitch_deg=-90))
+    frame = cam.render(0.3, -0.2, 0.4)
+    np.testing.assert_allclose(frame.depth, 1.0, rtol=1e-6)  # z-depth straight down
+    assert (frame.rgb > 0).all()
+
+
+def test_small_floor_triangles_stay_with_open3d():
+    tiles = [Box((x, y, -0.1), (x + 0.5, y + 0.5, 0.0), kind="floor")
+             for x in np.arange(-2, 2, 0.5) for y in np.arange(-2, 2, 0.5)]  # fmt: skip
+    assert not spanning_horizontal_faces(boxes_to_mesh(tiles)).any()
+
+
+@given(st.lists(st.tuples(*[st.integers(-3, 12) for _ in range(3)]), max_size=60))
+def test_coverage_counts_each_observable_voxel_once(keys):
+    gt = voxelize_boxes(ROOM)
+    tracker = CoverageTracker(gt)
+    lo = np.round(gt.origin / gt.voxel_size).astype(np.int64)
+    keys = np.array(keys, dtype=np.int64).reshape(-1, 3) + lo
+    first, again = tracker.update(keys[: len(keys) // 2]), tracker.update(keys)
+    assert tracker.count == first + again == tracker.observed.sum()
+    assert (tracker.observed <= tracker.observable).all()
+    idx = {tuple(k) for k in keys - lo if all(0 <= k[a] < gt.occupancy.shape[a] for a in range(3))}
+    expected = {k for k in idx if tracker.observable[k]}
+    assert tracker.count == len(expected)
+    floor = {k for k in expected if k[2] == gt.floor_layer and tracker.floor_cells[k[:2]]}
+    assert tracker.floor_count == len(floor)
