@@ -103,9 +103,9 @@ def trace_free(origin, ends, end_keys, trace_idx, n_trace, lo, voxel, free):  # 
 
 @numba.njit(cache=True)
 def apply_updates(logodds, marks, free, l_hit, l_miss, l_min, l_max, new_idx):  # pragma: no cover
-    """Log-odds update of every marked voxel (hits win over misses); clears the marks.
-    Unknown voxels hold NaN and start from 0; the indices of those observed now are written
-    to ``new_idx``. Returns (hits, misses, newly observed)."""
+    """Log-odds update of every voxel marked in one scan's scratch ``marks`` and ``free``
+    blocks (hits win over misses). Unknown voxels hold NaN and start from 0; the indices of
+    those observed now are written to ``new_idx``. Returns (hits, misses, newly observed)."""
     hits = misses = new = 0
     sx, sy, sz = marks.shape
     for i in range(sx):
@@ -113,7 +113,6 @@ def apply_updates(logodds, marks, free, l_hit, l_miss, l_min, l_max, new_idx):  
             for k in range(sz):
                 m = marks[i, j, k] & MARK_HIT
                 f = free[i, j, k]
-                marks[i, j, k] = 0
                 if m == 0 and f == 0:
                     continue
                 v = logodds[i, j, k]
@@ -128,7 +127,6 @@ def apply_updates(logodds, marks, free, l_hit, l_miss, l_min, l_max, new_idx):  
                     v = max(v + l_miss, l_min)
                     misses += 1
                 logodds[i, j, k] = v
-                free[i, j, k] = 0
     return hits, misses, new
 
 
