@@ -1,9 +1,10 @@
 """Env steps per second (RGB-D render + map update + physics) against Habitat-sim's figure.
 
 Anchor: Habitat-sim's README reports 2,050 RGB-D frames/s at 128 x 128 in one process on a
-GPU. We measure SceneSenseExplore-v0 on this CPU: one process at 128 and 256 px, a 2-env
-AsyncVectorEnv at 128 px, two independent env processes, and where a 128 px step spends its
-time.
+GPU. We measure SceneSenseExplore-v0 on this CPU: one process at 128 px (the median of five
+consecutive 600-step runs of one episode, since neighbours on this shared VM move single runs
+by about 5 %) and 256 px, a 2-env AsyncVectorEnv at 128 px, two independent env processes,
+and where a 128 px step spends its time.
 """
 
 from __future__ import annotations
@@ -27,18 +28,24 @@ def policy(t: int) -> np.ndarray:
     return np.array([0.6, 0.8 * np.sin(t / 15)], np.float32)
 
 
-def single(resolution: int, steps: int) -> float:
+def single(resolution: int, steps: int, repeats: int = 1) -> list[float]:
+    """Steps per second of one env in this process, for each of ``repeats`` consecutive timed
+    runs of ``steps`` steps (one episode, after 20 warm-up steps)."""
     env = gym.make("SceneSenseExplore-v0", house=HOUSE,
                    camera=CameraConfig(width=resolution, height=resolution)).unwrapped  # fmt: skip
     env.reset(seed=0)
     for t in range(20):
         env.step(policy(t))
-    t0 = time.perf_counter()
-    for t in range(steps):
-        *_, terminated, truncated, _ = env.step(policy(t))
-        if terminated or truncated:
-            env.reset()
-    return steps / (time.perf_counter() - t0)
+    rates, t_step = [], 0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            *_, terminated, truncated, _ = env.step(policy(t_step))
+            t_step += 1
+            if terminated or truncated:
+                env.reset()
+        rates.append(steps / (time.perf_counter() - t0))
+    return rates
 
 
 def breakdown(steps: int) -> dict[str, float]:
@@ -91,7 +98,7 @@ def vector(steps: int, n: int = 2) -> float:
 
 
 def _single_128(rank: int) -> float:
-    return single(128, 1000)
+    return single(128, 1000)[0]
 
 
 def processes(n: int = 2) -> float:
@@ -104,23 +111,29 @@ def processes(n: int = 2) -> float:
 
 
 def main() -> dict:
-    s128 = single(128, 1500)
-    s256 = single(256, 500)
+    # The headline is the median of five runs: on this shared VM single runs vary by ~5 %.
+    runs_128 = single(128, 600, repeats=5)
+    s128 = float(np.median(runs_128))
+    s256 = float(np.median(single(256, 200, repeats=3)))
     vec = vector(750)
     procs = processes()
     parts = breakdown(500)
     result = {
         "benchmark": "env_steps",
         "steps_per_s_128": round(s128, 1),
+        "steps_per_s_128_runs": [round(r, 1) for r in runs_128],
         "steps_per_s_256": round(s256, 1),
         "vector_steps_per_s": round(vec, 1),
         "two_processes_steps_per_s": round(procs, 1),
         "habitat_fps_128": HABITAT_FPS_128,
         "ratio_128_vs_habitat": round(s128 / HABITAT_FPS_128, 3),
         "target_steps_per_s_128": 500,
+        "ratio_128_vs_target": round(s128 / 500, 3),
         "breakdown_128_ms": parts,
     }
-    print(f"128 px: {s128:.0f} steps/s ({s128 / HABITAT_FPS_128:.2f}x Habitat-sim's GPU figure), "
+    print(f"128 px: {s128:.0f} steps/s (median of 5 runs, {min(runs_128):.0f}-{max(runs_128):.0f}; "
+          f"{s128 / 500:.2f}x the 500 target, {s128 / HABITAT_FPS_128:.2f}x Habitat-sim's GPU "
+          f"figure), "
           f"256 px: {s256:.0f} steps/s, 2-env async: {vec:.0f} steps/s, "
           f"2 independent processes: {procs:.0f} steps/s")  # fmt: skip
     print("128 px step, ms per part: " + ", ".join(f"{k} {v:.2f}" for k, v in parts.items()))
