@@ -237,21 +237,39 @@ def test_free_voxels_are_those_the_rays_cross(origin, offsets):
     assert strict <= free <= touched
 
 
+def open3d_reference(mesh, rays, max_range):
+    """Depth and headlight-shaded colour of every face cast by Open3D, with Open3D's normals."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))  # fmt: skip
+    hit = scene.cast_rays(o3d.core.Tensor(rays))
+    t, face, normal = (hit[k].numpy() for k in ("t_hit", "primitive_ids", "primitive_normals"))
+    seen = t <= max_range
+    d = rays[:, 3:]
+    cos = np.abs((normal * d).sum(axis=1)) / np.linalg.norm(d, axis=1)
+    color = mesh.face_colors[np.where(seen, face, 0)] * ((0.3 + 0.7 * cos) * 255)[:, None]
+    rgb = np.where(seen[:, None], np.minimum(255, color), 0).astype(np.uint8)
+    return np.where(seen, t, 0), rgb
+
+
 @given(seed=st.integers(0, 40), pitch=st.floats(-40, 30), cell=st.floats(0, 1),
        yaw=st.floats(-np.pi, np.pi))  # fmt: skip
 @settings(max_examples=25, deadline=None)
 def test_closed_form_floor_and_ceiling_render_as_open3d_does(seed, pitch, cell, yaw):
     house = generate_house(seed)
     cfg = CameraConfig(width=40, height=32, pitch_deg=pitch)
-    fast, full = RGBDCamera(house.mesh, cfg), RGBDCamera(house.mesh, cfg, closed_form_planes=False)
-    assert len(fast._planar) >= 4 and len(full._planar) == 0  # floor top and ceiling bottom
+    cam = RGBDCamera(house.mesh, cfg)
+    assert len(cam._planar) >= 4  # floor top and ceiling bottom, at least
     gt = house.ground_truth
     free = np.argwhere(gt.navigable(0.25, 1.0))  # where the robot's camera can be
     i, j = free[min(int(cell * len(free)), len(free) - 1)]
-    x, y = gt.centers(0)[i], gt.centers(1)[j]
-    a, b = fast.render(x, y, yaw), full.render(x, y, yaw)
-    np.testing.assert_allclose(a.depth, b.depth, atol=1e-5, rtol=1e-6)
-    assert (np.abs(a.rgb.astype(int) - b.rgb).max(axis=-1) > 1).mean() < 0.002  # ties at edges
+    frame = cam.render(gt.centers(0)[i], gt.centers(1)[j], yaw)
+    depth, rgb = open3d_reference(house.mesh, cam._rays.copy(), cfg.max_range)
+    np.testing.assert_allclose(frame.depth.ravel(), depth, atol=1e-5, rtol=1e-6)
+    off = np.abs(frame.rgb.reshape(-1, 3).astype(int) - rgb).max(axis=-1) > 1
+    assert off.mean() < 0.002  # ties where two faces meet
 
 
 def _frame(house):

@@ -177,18 +177,11 @@ class RGBDCamera:
     """Renders RGB-D frames of one mesh. Build it inside each worker process: the Open3D
     scene it holds cannot be pickled."""
 
-    def __init__(
-        self,
-        mesh: TriangleMesh,
-        config: CameraConfig | None = None,
-        closed_form_planes: bool = True,
-    ) -> None:
-        """``closed_form_planes``: intersect scene-spanning horizontal faces in closed form (the
-        same image, faster); False sends every face to Open3D."""
+    def __init__(self, mesh: TriangleMesh, config: CameraConfig | None = None) -> None:
         import open3d as o3d
 
         self.config = config or CameraConfig()
-        planar = spanning_horizontal_faces(mesh) & closed_form_planes
+        planar = spanning_horizontal_faces(mesh)
         faces = mesh.faces[~planar]
         self._scene = o3d.t.geometry.RaycastingScene()
         if len(faces):
