@@ -390,3 +390,20 @@ def test_coverage_counts_each_observable_voxel_once(keys):
     assert tracker.count == len(expected)
     floor = {k for k in expected if k[2] == gt.floor_layer and tracker.floor_cells[k[:2]]}
     assert tracker.floor_count == len(floor)
+
+
+@given(
+    st.lists(
+        st.lists(st.tuples(*[st.floats(-4, 4) for _ in range(3)]), min_size=1, max_size=15),
+        min_size=1,
+        max_size=6,
+    )
+)
+def test_cached_states_always_match_the_log_odds(scans):
+    m = OccupancyMap(MapConfig(grow_margin=1))  # small margin: scans keep growing the block
+    origin = np.array([0.013, -0.021, 1.007])
+    for offsets in scans:
+        m.integrate_points(origin, origin + np.array(offsets))
+        thr = np.float32(np.log(0.5 / 0.5))
+        expected = np.where(np.isnan(m.logodds), UNKNOWN, np.where(m.logodds > thr, OCCUPIED, FREE))
+        np.testing.assert_array_equal(m.states()[0], expected)

@@ -12,8 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenesense_explore.mapping.raycast import (
-    classify_into,
-    classify_window,
     depth_to_rays,
     insert_scan,
     points_to_rays,
@@ -102,7 +100,10 @@ class OccupancyMap:
         self._l_hit, self._l_miss = _logit(c.prob_hit), _logit(c.prob_miss)
         self._l_min, self._l_max = _logit(c.clamp_min), _logit(c.clamp_max)
         self._l_thresh = _logit(c.occupied_threshold)
+        self._params = (self._l_hit, self._l_miss, self._l_min, self._l_max,
+                        np.float32(self._l_thresh))  # fmt: skip
         self.logodds = np.full((0, 0, 0), np.nan, dtype=np.float32)
+        self.state = np.full((0, 0, 0), UNKNOWN, dtype=np.int8)  # kept in step with logodds
         self.lo = np.zeros(3, dtype=np.int64)  # key of logodds[0, 0, 0]
         self.scans = 0  # scans integrated so far: a version number for caches of the map
 
@@ -129,11 +130,12 @@ class OccupancyMap:
         new_lo = np.minimum(lo, kmin - m) if self.logodds.size else kmin - m
         new_hi = np.maximum(hi, kmax + 1 + m) if self.logodds.size else kmax + 1 + m
         grown = np.full(tuple(new_hi - new_lo), np.nan, dtype=np.float32)
+        grown_state = np.full(grown.shape, UNKNOWN, dtype=np.int8)
         if self.logodds.size:
             o = lo - new_lo
-            s = self.logodds.shape
-            grown[o[0] : o[0] + s[0], o[1] : o[1] + s[1], o[2] : o[2] + s[2]] = self.logodds
-        self.logodds, self.lo = grown, new_lo
+            window = tuple(slice(a, a + n) for a, n in zip(o, self.logodds.shape, strict=True))
+            grown[window], grown_state[window] = self.logodds, self.state
+        self.logodds, self.state, self.lo = grown, grown_state, new_lo
 
     # ------------------------------------------------------------------ updates
     def integrate_points(
@@ -191,12 +193,15 @@ class OccupancyMap:
     ) -> IntegrationStats:
         if len(ends) == 0:
             return IntegrationStats(0, dropped, 0, 0, 0, 0, np.zeros((0, 3), np.int64))
-        args = (origin, ends, end_keys, is_hit, kmin, kmax, self.voxel_size)
-        params = (self._l_hit, self._l_miss, self._l_min, self._l_max)
-        traced, hits, misses, new, new_keys = insert_scan(*args, self.logodds, self.lo, *params)
+        scan = (origin, ends, end_keys, is_hit, kmin, kmax, self.voxel_size)
+        traced, hits, misses, new, new_keys = insert_scan(
+            *scan, self.logodds, self.state, self.lo, self._params
+        )
         if traced < 0:  # the scan reaches beyond the block: grow it, then insert
             self._ensure(kmin, kmax)
-            traced, hits, misses, new, new_keys = insert_scan(*args, self.logodds, self.lo, *params)
+            traced, hits, misses, new, new_keys = insert_scan(
+                *scan, self.logodds, self.state, self.lo, self._params
+            )
         self.scans += 1
         return IntegrationStats(len(ends), dropped, traced, hits, misses, new, new_keys)
 
@@ -205,26 +210,19 @@ class OccupancyMap:
         return self.integrate_depth(frame.depth, frame.position, frame.rotation, frame.config)
 
     # ------------------------------------------------------------------ queries
-    def _classify(self, logodds: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """States of a block of log-odds (or of a 1-D list of them), into ``out`` if given."""
-        block = logodds.reshape(-1, 1, 1) if logodds.ndim == 1 else logodds
-        states = np.empty(block.shape, np.int8) if out is None else out
-        classify_into(block, np.float32(self._l_thresh), states)
-        return states.reshape(logodds.shape)
-
     def states(self) -> tuple[np.ndarray, np.ndarray]:
         """The whole allocated block as int8 states (-1 unknown, 0 free, 1 occupied) and the
         key of its first voxel."""
-        return self._classify(self.logodds), self.lo.copy()
+        return self.state.copy(), self.lo.copy()
 
     def state_of_keys(self, keys: np.ndarray) -> np.ndarray:
         """States of voxel keys (N, 3); keys outside the block are unknown."""
         keys = np.asarray(keys, dtype=np.int64).reshape(-1, 3)
         idx = keys - self.lo
-        inside = np.all((idx >= 0) & (idx < np.array(self.logodds.shape)), axis=1)
+        inside = np.all((idx >= 0) & (idx < np.array(self.state.shape)), axis=1)
         out = np.full(len(keys), UNKNOWN, dtype=np.int8)
         sel = idx[inside]
-        out[inside] = self._classify(self.logodds[sel[:, 0], sel[:, 1], sel[:, 2]])
+        out[inside] = self.state[sel[:, 0], sel[:, 1], sel[:, 2]]
         return out
 
     def state_at(self, points: np.ndarray) -> np.ndarray:
@@ -233,9 +231,15 @@ class OccupancyMap:
 
     def crop_keys(self, first_key: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
         """Exact copy of the states of keys first_key .. first_key + shape; outside is unknown."""
-        out = np.empty(shape, dtype=np.int8)
         first_key = np.asarray(first_key, dtype=np.int64).reshape(3)
-        classify_window(self.logodds, self.lo, first_key, np.float32(self._l_thresh), out)
+        out = np.full(shape, UNKNOWN, dtype=np.int8)
+        lo, hi = self.bounds_keys
+        a, b = np.maximum(first_key, lo), np.minimum(first_key + np.array(shape), hi)
+        if np.all(b > a):
+            src = tuple(slice(s, e) for s, e in zip(a - lo, b - lo, strict=True))
+            out[tuple(slice(s, e) for s, e in zip(a - first_key, b - first_key, strict=True))] = (
+                self.state[src]
+            )
         return out
 
     def crop_first_key(

@@ -102,10 +102,13 @@ def trace_free(origin, ends, end_keys, trace_idx, n_trace, lo, voxel, free):  # 
 
 
 @numba.njit(cache=True)
-def apply_updates(logodds, marks, free, l_hit, l_miss, l_min, l_max, new_idx):  # pragma: no cover
+def apply_updates(logodds, state, marks, free, params, new_idx):  # pragma: no cover - numba
     """Log-odds update of every voxel marked in one scan's scratch ``marks`` and ``free``
-    blocks (hits win over misses). Unknown voxels hold NaN and start from 0; the indices of
-    those observed now are written to ``new_idx``. Returns (hits, misses, newly observed)."""
+    blocks (hits win over misses), and of its int8 state (1 above the threshold, else 0).
+    ``params`` are the log-odds of a hit, of a miss, the clamps and the float32 threshold.
+    Unknown voxels hold NaN and start from 0; the indices of those observed now are written
+    to ``new_idx``. Returns (hits, misses, newly observed)."""
+    l_hit, l_miss, l_min, l_max, threshold = params
     hits = misses = new = 0
     sx, sy, sz = marks.shape
     for i in range(sx):
@@ -126,17 +129,20 @@ def apply_updates(logodds, marks, free, l_hit, l_miss, l_min, l_max, new_idx):  
                 else:
                     v = max(v + l_miss, l_min)
                     misses += 1
-                logodds[i, j, k] = v
+                stored = np.float32(v)
+                logodds[i, j, k] = stored
+                state[i, j, k] = 1 if stored > threshold else 0
     return hits, misses, new
 
 
 @numba.njit(cache=True)
-def insert_scan(
-    origin, ends, end_keys, is_hit, kmin, kmax, voxel, logodds, lo, l_hit, l_miss, l_min, l_max
-):  # pragma: no cover
-    """One scan into a log-odds block whose first voxel has key ``lo``: select, trace, update.
-    Returns (rays traced, hits, misses, newly observed, their keys), or a trace count of -1,
-    with the block untouched, when it does not hold keys kmin..kmax."""
+def insert_scan(  # pragma: no cover - numba
+    origin, ends, end_keys, is_hit, kmin, kmax, voxel, logodds, state, lo, params
+):
+    """One scan into a log-odds block and its state block, whose first voxel has key ``lo``:
+    select, trace, update (``params`` as for ``apply_updates``). Returns (rays traced, hits,
+    misses, newly observed, their keys), or a trace count of -1, with the blocks untouched,
+    when they do not hold keys kmin..kmax."""
     for a in range(3):
         if kmin[a] < lo[a] or kmax[a] >= lo[a] + logodds.shape[a]:
             return -1, 0, 0, 0, np.empty((0, 3), dtype=np.int64)  # the block must grow first
@@ -147,9 +153,11 @@ def insert_scan(
     n_trace = select_rays(end_keys, is_hit, kmin, marks, trace_idx)
     trace_free(origin, ends, end_keys, trace_idx, n_trace, kmin, voxel, free)
     o0, o1, o2 = kmin[0] - lo[0], kmin[1] - lo[1], kmin[2] - lo[2]
-    view = logodds[o0 : o0 + shape[0], o1 : o1 + shape[1], o2 : o2 + shape[2]]
+    e0, e1, e2 = o0 + shape[0], o1 + shape[1], o2 + shape[2]
     new_idx = np.empty((marks.size, 3), dtype=np.int64)  # untouched pages cost nothing
-    hits, misses, new = apply_updates(view, marks, free, l_hit, l_miss, l_min, l_max, new_idx)
+    hits, misses, new = apply_updates(
+        logodds[o0:e0, o1:e1, o2:e2], state[o0:e0, o1:e1, o2:e2], marks, free, params, new_idx
+    )
     return n_trace, hits, misses, new, new_idx[:new] + kmin
 
 
@@ -230,31 +238,3 @@ def points_to_rays(points, origin, max_range, voxel, nudge):  # pragma: no cover
         _store(r, ray, ends, keys, is_hit, kmin, kmax)
         r += 1
     return ends[:r], keys[:r], is_hit[:r], kmin, kmax, dropped, 0
-
-
-@numba.njit(cache=True)
-def classify_into(logodds, threshold, out):  # pragma: no cover - numba
-    """int8 states of a 3-D block of log-odds voxels (any strides), written into ``out``:
-    -1 unknown (NaN), 1 above threshold, else 0."""
-    for i in range(logodds.shape[0]):
-        for j in range(logodds.shape[1]):
-            for k in range(logodds.shape[2]):
-                v = logodds[i, j, k]
-                out[i, j, k] = -1 if v != v else (1 if v > threshold else 0)
-
-
-@numba.njit(cache=True)
-def classify_window(logodds, lo, first_key, threshold, out):  # pragma: no cover - numba
-    """States of the keys first_key .. first_key + out.shape into ``out``: classified where
-    the block (first key ``lo``) holds them, unknown (-1) elsewhere."""
-    out[:] = -1
-    a = np.maximum(first_key, lo)
-    b = np.minimum(first_key + np.array(out.shape), lo + np.array(logodds.shape))
-    if (b <= a).any():
-        return
-    src = logodds[
-        a[0] - lo[0] : b[0] - lo[0], a[1] - lo[1] : b[1] - lo[1], a[2] - lo[2] : b[2] - lo[2]
-    ]
-    dst = out[a[0] - first_key[0] : b[0] - first_key[0], a[1] - first_key[1] : b[1] - first_key[1],
-              a[2] - first_key[2] : b[2] - first_key[2]]  # fmt: skip
-    classify_into(src, threshold, dst)
