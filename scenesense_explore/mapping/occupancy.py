@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenesense_explore.mapping.raycast import (
+    copy_window,
     depth_to_rays,
     insert_scan,
     points_to_rays,
@@ -231,15 +232,8 @@ class OccupancyMap:
 
     def crop_keys(self, first_key: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
         """Exact copy of the states of keys first_key .. first_key + shape; outside is unknown."""
-        first_key = np.asarray(first_key, dtype=np.int64).reshape(3)
         out = np.full(shape, UNKNOWN, dtype=np.int8)
-        lo, hi = self.bounds_keys
-        a, b = np.maximum(first_key, lo), np.minimum(first_key + np.array(shape), hi)
-        if np.all(b > a):
-            src = tuple(slice(s, e) for s, e in zip(a - lo, b - lo, strict=True))
-            out[tuple(slice(s, e) for s, e in zip(a - first_key, b - first_key, strict=True))] = (
-                self.state[src]
-            )
+        copy_window(self.state, self.lo, np.asarray(first_key, dtype=np.int64).reshape(3), out)
         return out
 
     def crop_first_key(
