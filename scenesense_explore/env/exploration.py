@@ -173,13 +173,11 @@ class SceneSenseExploreEnv(gym.Env):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (2,):
             raise ValueError(f"{self.action_type} action must have shape (2,), got {a.shape}")
-        values = a.tolist()  # two floats: Python compares them faster than numpy does
-        if not all(math.isfinite(v) for v in values):
-            raise ValueError(f"action must be finite, got {values}")
-        space = self.action_space
-        bounds = zip(self._low, values, self._high, strict=True)
-        if not all(lo - 1e-6 <= v <= hi + 1e-6 for lo, v, hi in bounds):
-            raise ValueError(f"action {values} is outside {space}")
+        (v0, v1), (lo0, lo1), (hi0, hi1) = a.tolist(), self._low, self._high  # Python floats
+        if not (math.isfinite(v0) and math.isfinite(v1)):
+            raise ValueError(f"action must be finite, got {[v0, v1]}")
+        if not (lo0 - 1e-6 <= v0 <= hi0 + 1e-6 and lo1 - 1e-6 <= v1 <= hi1 + 1e-6):
+            raise ValueError(f"action {[v0, v1]} is outside {self.action_space}")
 
     def step(self, action):
         if self._needs_reset:
