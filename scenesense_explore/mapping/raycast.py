@@ -18,14 +18,15 @@ MARK_TRACED = np.uint8(2)  # a ray ending in this voxel has been chosen for trac
 
 @numba.njit(cache=True)
 def select_rays(end_keys, is_hit, lo, marks, trace_idx):  # pragma: no cover - numba
-    """Mark hit voxels and pick one ray per distinct endpoint voxel. Returns the count.
+    """Mark hit voxels and pick one ray per distinct endpoint voxel (keys (3, N), one row per
+    axis). Returns the count.
     The endpoint voxel of a max-range ray is not marked (OctoMap leaves it untouched too)."""
     n_trace = 0
     sx, sy, sz = marks.shape
-    for r in range(end_keys.shape[0]):
-        i = end_keys[r, 0] - lo[0]
-        j = end_keys[r, 1] - lo[1]
-        k = end_keys[r, 2] - lo[2]
+    for r in range(end_keys.shape[1]):
+        i = end_keys[0, r] - lo[0]
+        j = end_keys[1, r] - lo[1]
+        k = end_keys[2, r] - lo[2]
         if i < 0 or j < 0 or k < 0 or i >= sx or j >= sy or k >= sz:
             continue
         m = marks[i, j, k]
@@ -65,9 +66,9 @@ def trace_free(origin, ends, end_keys, trace_idx, n_trace, lo, voxel, free):  # 
         d0 = ends[r, 0] - origin[0]
         d1 = ends[r, 1] - origin[1]
         d2 = ends[r, 2] - origin[2]
-        ni = end_keys[r, 0] - ci0
-        nj = end_keys[r, 1] - cj0
-        nk = end_keys[r, 2] - ck0
+        ni = end_keys[0, r] - ci0
+        nj = end_keys[1, r] - cj0
+        nk = end_keys[2, r] - ck0
         si = sy * sz if ni > 0 else -sy * sz
         sj = sz if nj > 0 else -sz
         sk = 1 if nk > 0 else -1
@@ -180,21 +181,30 @@ def _end_of(x, y, z, dist, origin, max_range, voxel, nudge):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def _ray_arrays(n, origin, voxel):  # pragma: no cover - numba
-    """Empty endpoint, key and hit arrays for n rays, and a key box holding the sensor."""
-    kmin = np.floor(origin / voxel).astype(np.int64)
-    return np.empty((n, 3)), np.empty((n, 3), np.int64), np.empty(n, np.bool_), kmin, kmin.copy()
+def _ray_arrays(n):  # pragma: no cover - numba
+    """Empty endpoint (n, 3), key (3, n: one contiguous row per axis) and hit arrays."""
+    return np.empty((n, 3)), np.empty((3, n), np.int64), np.empty(n, np.bool_)
 
 
 @numba.njit(cache=True, inline="always")
-def _store(r, ray, ends, keys, is_hit, kmin, kmax):  # pragma: no cover - numba
+def _store(r, ray, ends, keys, is_hit):  # pragma: no cover - numba
     x, y, z, kx, ky, kz, hit = ray
     ends[r, 0], ends[r, 1], ends[r, 2] = x, y, z
-    keys[r, 0], keys[r, 1], keys[r, 2] = kx, ky, kz
+    keys[0, r], keys[1, r], keys[2, r] = kx, ky, kz
     is_hit[r] = hit
-    kmin[0], kmax[0] = min(kmin[0], kx), max(kmax[0], kx)
-    kmin[1], kmax[1] = min(kmin[1], ky), max(kmax[1], ky)
-    kmin[2], kmax[2] = min(kmin[2], kz), max(kmax[2], kz)
+
+
+@numba.njit(cache=True)
+def _rays(ends, keys, is_hit, r, origin, voxel):  # pragma: no cover - numba
+    """The first r rays, and the key box holding their endpoints and the sensor (one min and
+    max per contiguous key row: they vectorise, where a running box in the loop did not)."""
+    kmin = np.floor(origin / voxel).astype(np.int64)
+    kmax = kmin.copy()
+    if r:
+        for a in range(3):
+            row = keys[a, :r]
+            kmin[a], kmax[a] = min(kmin[a], row.min()), max(kmax[a], row.max())
+    return ends[:r], keys[:, :r], is_hit[:r], kmin, kmax
 
 
 @numba.njit(cache=True)
@@ -204,7 +214,7 @@ def depth_to_rays(depth, dirs, norms, rot, origin, max_range, voxel, nudge):  # 
     included), and the numbers of NaN/inf pixels (dropped) and of negative ones. ``dirs`` are
     the camera-frame pixel directions and ``norms`` their lengths."""
     flat = depth.reshape(-1)
-    ends, keys, is_hit, kmin, kmax = _ray_arrays(flat.size, origin, voxel)
+    ends, keys, is_hit = _ray_arrays(flat.size)
     r = dropped = negative = 0
     for p in range(flat.size):
         d = flat[p]
@@ -219,15 +229,15 @@ def depth_to_rays(depth, dirs, norms, rot, origin, max_range, voxel, nudge):  # 
         y = rot[1, 0] * cx + rot[1, 1] * cy + rot[1, 2] * cz
         z = rot[2, 0] * cx + rot[2, 1] * cy + rot[2, 2] * cz
         ray = _end_of(x, y, z, d * norms[p], origin, max_range, voxel, nudge)
-        _store(r, ray, ends, keys, is_hit, kmin, kmax)
+        _store(r, ray, ends, keys, is_hit)
         r += 1
-    return ends[:r], keys[:r], is_hit[:r], kmin, kmax, dropped, negative
+    return (*_rays(ends, keys, is_hit, r, origin, voxel), dropped, negative)
 
 
 @numba.njit(cache=True)
 def points_to_rays(points, origin, max_range, voxel, nudge):  # pragma: no cover - numba
     """As ``depth_to_rays`` for world points (N, 3); non-finite points are dropped."""
-    ends, keys, is_hit, kmin, kmax = _ray_arrays(points.shape[0], origin, voxel)
+    ends, keys, is_hit = _ray_arrays(points.shape[0])
     r = dropped = 0
     for i in range(points.shape[0]):
         x, y, z = points[i, 0] - origin[0], points[i, 1] - origin[1], points[i, 2] - origin[2]
@@ -235,9 +245,9 @@ def points_to_rays(points, origin, max_range, voxel, nudge):  # pragma: no cover
             dropped += 1
             continue
         ray = _end_of(x, y, z, np.sqrt(x * x + y * y + z * z), origin, max_range, voxel, nudge)
-        _store(r, ray, ends, keys, is_hit, kmin, kmax)
+        _store(r, ray, ends, keys, is_hit)
         r += 1
-    return ends[:r], keys[:r], is_hit[:r], kmin, kmax, dropped, 0
+    return (*_rays(ends, keys, is_hit, r, origin, voxel), dropped, 0)
 
 
 @numba.njit(cache=True)
