@@ -156,7 +156,7 @@ class SceneSenseExploreEnv(gym.Env):
         self.sim_time = 0.0
         self.collisions = 0
         self.collision_time = 0.0
-        self.pose = self.robot.pose
+        self.pose = self.robot.pose  # (x, y, yaw) after the last action, read once per step
         self.trajectory = [self.pose]
         self.overlays = {}
         self._needs_reset = False
