@@ -4,7 +4,9 @@ One scan updates each voxel at most once, as OctoMap's ``insertPointCloud`` does
 hold an endpoint are hits, every other voxel a ray passes through is a miss. Rays are
 de-duplicated by endpoint voxel first (one representative ray per voxel, the first in pixel
 order), then traced. The kernels are single-threaded on purpose: an OpenMP pool would make
-the map unsafe in forked worker processes, and scaling out is done with processes.
+the map unsafe in forked worker processes, and on this project's 2-core machine a parallel
+region within a step cost more than it saved (spinning workers took a core from Open3D's ray
+cast; sleeping ones took about 0.1 ms to wake). Scaling out is done with processes.
 """
 
 from __future__ import annotations
