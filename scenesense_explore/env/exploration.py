@@ -164,12 +164,13 @@ class SceneSenseExploreEnv(gym.Env):
         return self._observation(), self._info(new_volume)
 
     # ------------------------------------------------------------------ stepping
-    def _check_action(self, action) -> None:
+    def _check_action(self, action) -> int | tuple[float, float]:
+        """The action as plain Python numbers (an index, or two floats) once it is valid."""
         if self.action_type == "discrete":
             if not (np.ndim(action) == 0 and float(action) in (0, 1, 2)):
                 raise ValueError(f"discrete action must be 0, 1 or 2 ({DISCRETE_ACTIONS}), "
                                  f"got {action!r}")  # fmt: skip
-            return
+            return int(action)
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (2,):
             raise ValueError(f"{self.action_type} action must have shape (2,), got {a.shape}")
@@ -178,12 +179,12 @@ class SceneSenseExploreEnv(gym.Env):
             raise ValueError(f"action must be finite, got {[v0, v1]}")
         if not (lo0 - 1e-6 <= v0 <= hi0 + 1e-6 and lo1 - 1e-6 <= v1 <= hi1 + 1e-6):
             raise ValueError(f"action {[v0, v1]} is outside {self.action_space}")
+        return v0, v1
 
     def step(self, action):
         if self._needs_reset:
             raise RuntimeError("the episode has ended (or never started): call reset() first")
-        self._check_action(action)
-        contact_s, onsets, duration = self._act(action)
+        contact_s, onsets, duration = self._act(self._check_action(action))
         self.sim_time += duration
         self.collisions += onsets
         self.collision_time += contact_s
@@ -196,21 +197,22 @@ class SceneSenseExploreEnv(gym.Env):
         self._needs_reset = terminated or truncated
         return self._observation(), float(reward), terminated, truncated, self._info(new_volume)
 
-    def _act(self, action) -> tuple[float, int, float]:
-        """Run the action; returns (contact seconds, contact onsets, simulated seconds)."""
+    def _act(self, action: int | tuple[float, float]) -> tuple[float, int, float]:
+        """Run a checked action; returns (contact seconds, contact onsets, simulated seconds)."""
         cfg = self.robot_config
         if self.action_type == "velocity":
-            a = np.asarray(action, dtype=np.float64)
-            return self.robot.step(a[0] * cfg.max_speed, a[1] * cfg.max_turn_rate, self.control_dt)
+            linear, angular = action
+            return self.robot.step(linear * cfg.max_speed, angular * cfg.max_turn_rate,
+                                   self.control_dt)  # fmt: skip
         if self.action_type == "discrete":
             x, y, yaw = self.robot.pose
-            if int(action) == 0:
+            if action == 0:
                 target = (x + 0.25 * np.cos(yaw), y + 0.25 * np.sin(yaw))
                 return self.drive_to(np.array(target), None, timeout=3.0)
-            turn = np.radians(30.0) * (1 if int(action) == 1 else -1)
+            turn = np.radians(30.0) * (1 if action == 1 else -1)
             return self.drive_to(None, yaw + turn, timeout=3.0)
         x, y, yaw = self.robot.pose
-        dx, dy = np.asarray(action, dtype=np.float64) * self.waypoint_range
+        dx, dy = action[0] * self.waypoint_range, action[1] * self.waypoint_range
         target = np.array([x + dx * np.cos(yaw) - dy * np.sin(yaw),
                            y + dx * np.sin(yaw) + dy * np.cos(yaw)])  # fmt: skip
         return self.drive_to(target, None, timeout=8.0)

@@ -6,18 +6,17 @@ lattice as the houses' ground truth, so crops and ground truth line up voxel for
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
 
+from scenesense_explore.houses.groundtruth import copy_window
 from scenesense_explore.mapping.raycast import (
-    copy_window,
     depth_to_rays,
     insert_scan,
     points_to_rays,
 )
-from scenesense_explore.sensors.camera import CameraConfig, Frame
+from scenesense_explore.sensors.camera import CameraConfig, Frame, pixel_directions
 
 UNKNOWN, FREE, OCCUPIED = -1, 0, 1
 PAPER_CROP_SHAPE = (40, 40, 23)  # 4 m x 4 m x 2.3 m at 0.1 m, as SceneSense
@@ -29,13 +28,6 @@ def column_states(states: np.ndarray) -> np.ndarray:
     occupied = (states == OCCUPIED).any(axis=2)
     free = (states == FREE).any(axis=2)
     return np.where(occupied, OCCUPIED, np.where(free, FREE, UNKNOWN)).astype(np.int8)
-
-
-@functools.cache
-def _directions(camera: CameraConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Camera-frame pixel directions (H * W, 3) and their lengths."""
-    dirs = np.ascontiguousarray(camera.camera_directions().reshape(-1, 3))
-    return dirs, np.linalg.norm(dirs, axis=1)
 
 
 def _logit(p: float) -> float:
@@ -98,11 +90,9 @@ class OccupancyMap:
     def __init__(self, config: MapConfig | None = None) -> None:
         self.config = config or MapConfig()
         c = self.config
-        self._l_hit, self._l_miss = _logit(c.prob_hit), _logit(c.prob_miss)
-        self._l_min, self._l_max = _logit(c.clamp_min), _logit(c.clamp_max)
-        self._l_thresh = _logit(c.occupied_threshold)
-        self._params = (self._l_hit, self._l_miss, self._l_min, self._l_max,
-                        np.float32(self._l_thresh))  # fmt: skip
+        # log-odds of a hit, of a miss, the clamps and the occupied threshold, for the kernels
+        self._params = (_logit(c.prob_hit), _logit(c.prob_miss), _logit(c.clamp_min),
+                        _logit(c.clamp_max), np.float32(_logit(c.occupied_threshold)))  # fmt: skip
         self.logodds = np.full((0, 0, 0), np.nan, dtype=np.float32)
         self.state = np.full((0, 0, 0), UNKNOWN, dtype=np.int8)  # kept in step with logodds
         self.lo = np.zeros(3, dtype=np.int64)  # key of logodds[0, 0, 0]
@@ -175,7 +165,7 @@ class OccupancyMap:
             raise ValueError("rotation must be a finite 3 x 3 matrix")
         origin = self._check_origin(position)
         rays = depth_to_rays(
-            np.ascontiguousarray(depth), *_directions(camera), rotation, origin,
+            np.ascontiguousarray(depth), *pixel_directions(camera), rotation, origin,
             self.config.max_range, self.voxel_size, self.config.hit_nudge,
         )  # fmt: skip
         if rays[-1]:

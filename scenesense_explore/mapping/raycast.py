@@ -250,24 +250,3 @@ def points_to_rays(points, origin, max_range, voxel, nudge):  # pragma: no cover
         _store(r, ray, ends, keys, is_hit)
         r += 1
     return (*_rays(ends, keys, is_hit, r, origin, voxel), dropped, 0)
-
-
-@numba.njit(cache=True)
-def copy_window(block, lo, first_key, out):  # pragma: no cover - numba
-    """Copy the voxels of ``block`` (first key ``lo``) with keys first_key .. first_key +
-    out.shape into ``out``; voxels outside the block are left as they are."""
-    d0, d1, d2 = first_key[0] - lo[0], first_key[1] - lo[1], first_key[2] - lo[2]
-    u0, u1, u2 = max(0, -d0), max(0, -d1), max(0, -d2)  # out's window
-    v0 = min(out.shape[0], block.shape[0] - d0)
-    v1 = min(out.shape[1], block.shape[1] - d1)
-    v2 = min(out.shape[2], block.shape[2] - d2)
-    # Flat unsigned indices: numba then skips its negative-index fix-up and LLVM turns each
-    # row into a block copy (6 us instead of 33 us for the 40 x 40 x 23 crop).
-    src, dst = block.reshape(-1), out.reshape(-1)
-    s1, s2, o1, o2 = block.shape[1], block.shape[2], out.shape[1], out.shape[2]
-    for i in range(u0, v0):
-        for j in range(u1, v1):
-            a = np.uint64(((i + d0) * s1 + j + d1) * s2 + d2)
-            b = np.uint64((i * o1 + j) * o2)
-            for k in range(np.uint64(u2), np.uint64(v2)):
-                dst[b + k] = src[a + k]

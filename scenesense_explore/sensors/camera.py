@@ -6,6 +6,7 @@ frame of a procedural house), while the test against a plane costs a few nanosec
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -45,8 +46,8 @@ def _shade(t_hit, prim, rays, inv_norm, faces, planar, below, max_range):  # pra
         t = t_hit[r]
         f = prim[r]
         dx, dy, dz = rays[r, 3], rays[r, 4], rays[r, 5]
-        q, stop, step = (below - 1, -1, -1) if dz < 0 else (below, planar.shape[0], 1)
-        if dz != 0:
+        if dz != 0:  # a level ray never meets a horizontal plane
+            q, stop, step = (below - 1, -1, -1) if dz < 0 else (below, planar.shape[0], 1)
             inv_dz = one / dz
             while q != stop:
                 tq = (planar[q, 0] - oz) * inv_dz
@@ -147,6 +148,18 @@ class CameraConfig:
         return np.stack([uu, vv, np.ones_like(uu)], axis=-1)
 
 
+@functools.cache
+def pixel_directions(config: CameraConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Camera-frame directions of every pixel, (H * W, 3) in row-major order with unit forward
+    component, and their lengths (H * W,): computed once per camera configuration, for the
+    camera that casts the rays and the maps that integrate its depth."""
+    dirs = np.ascontiguousarray(config.camera_directions().reshape(-1, 3))
+    norms = np.linalg.norm(dirs, axis=1)
+    dirs.setflags(write=False)  # shared by every user of this configuration
+    norms.setflags(write=False)
+    return dirs, norms
+
+
 def camera_rotation(yaw: float, pitch: float) -> np.ndarray:
     """World-from-camera rotation: columns are the camera's x (right), y (down), z (forward).
 
@@ -169,7 +182,7 @@ class Frame:
     def points(self) -> tuple[np.ndarray, np.ndarray]:
         """World coordinates (N, 3) of every pixel with a return, and their colours (N, 3)."""
         valid = self.depth > 0
-        rays = self.config.camera_directions()[valid] * self.depth[valid][:, None]
+        rays = pixel_directions(self.config)[0][valid.ravel()] * self.depth[valid][:, None]
         return rays @ self.rotation.T + self.position, self.rgb[valid].astype(np.float32) / 255
 
 
@@ -196,8 +209,8 @@ class RGBDCamera:
         shading = np.hstack([mesh.face_normals(), mesh.face_colors]).astype(np.float32)
         self._faces = np.ascontiguousarray(np.vstack([shading[~planar], shading[planar][order]]))
         self._n_cast = len(faces)
-        self._dirs = np.ascontiguousarray(self.config.camera_directions().reshape(-1, 3))
-        self._inv_norm = (1.0 / np.linalg.norm(self._dirs, axis=1)).astype(np.float32)
+        self._dirs, norms = pixel_directions(self.config)
+        self._inv_norm = (1.0 / norms).astype(np.float32)
         self._rays = np.empty((len(self._dirs), 6), dtype=np.float32)
         self._rays_tensor = o3d.core.Tensor.from_numpy(self._rays)  # shares memory
         self._misses = np.full(len(self._dirs), np.inf, dtype=np.float32)
