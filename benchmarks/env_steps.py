@@ -31,8 +31,11 @@ def policy(t: int) -> np.ndarray:
 def single(resolution: int, steps: int, repeats: int = 1) -> list[float]:
     """Steps per second of one env in this process, for each of ``repeats`` consecutive timed
     runs of ``steps`` steps (one episode, after 20 warm-up steps)."""
-    env = gym.make("SceneSenseExplore-v0", house=HOUSE,
-                   camera=CameraConfig(width=resolution, height=resolution)).unwrapped  # fmt: skip
+    env = gym.make(
+        "SceneSenseExplore-v0",
+        house=HOUSE,
+        camera=CameraConfig(width=resolution, height=resolution),
+    ).unwrapped
     env.reset(seed=0)
     for t in range(20):
         env.step(policy(t))
@@ -52,8 +55,9 @@ def breakdown(steps: int) -> dict[str, float]:
     """Milliseconds per 128 px step spent in each part, the env's own step order replayed.
     ``render`` is the whole RGB-D frame; ``ray_cast_alone`` times Open3D's ``cast_rays`` on
     the same rays again, for how much of ``render`` it is."""
-    env = gym.make("SceneSenseExplore-v0", house=HOUSE,
-                   camera=CameraConfig(width=128, height=128)).unwrapped  # fmt: skip
+    env = gym.make(
+        "SceneSenseExplore-v0", house=HOUSE, camera=CameraConfig(width=128, height=128)
+    ).unwrapped
     env.reset(seed=0)
     names = ("physics", "render", "ray_cast_alone", "map_update", "coverage", "crop")
     parts = dict.fromkeys(names, 0.0)
@@ -73,15 +77,17 @@ def breakdown(steps: int) -> dict[str, float]:
         t5 = time.perf_counter()
         env.map.crop(env.robot.pose[:2], env.crop_shape)
         t6 = time.perf_counter()
-        for key, dt in zip(names, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5),
-                           strict=True):  # fmt: skip
+        for key, dt in zip(
+            names, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5), strict=True
+        ):
             parts[key] += dt
     return {key: round(1e3 * v / steps, 3) for key, v in parts.items()}
 
 
 def make(rank: int):
-    return lambda: gym.make("SceneSenseExplore-v0", house=HOUSE + 10 * rank,
-                            camera=CameraConfig(width=128, height=128))  # fmt: skip
+    return lambda: gym.make(
+        "SceneSenseExplore-v0", house=HOUSE + 10 * rank, camera=CameraConfig(width=128, height=128)
+    )
 
 
 def vector(steps: int, n: int = 2) -> float:
@@ -131,11 +137,13 @@ def main() -> dict:
         "ratio_128_vs_target": round(s128 / 500, 3),
         "breakdown_128_ms": parts,
     }
-    print(f"128 px: {s128:.0f} steps/s (median of 5 runs, {min(runs_128):.0f}-{max(runs_128):.0f}; "
-          f"{s128 / 500:.2f}x the 500 target, {s128 / HABITAT_FPS_128:.2f}x Habitat-sim's GPU "
-          f"figure), "
-          f"256 px: {s256:.0f} steps/s, 2-env async: {vec:.0f} steps/s, "
-          f"2 independent processes: {procs:.0f} steps/s")  # fmt: skip
+    print(
+        f"128 px: {s128:.0f} steps/s (median of 5 runs, {min(runs_128):.0f}-{max(runs_128):.0f}; "
+        f"{s128 / 500:.2f}x the 500 target, {s128 / HABITAT_FPS_128:.2f}x Habitat-sim's GPU "
+        f"figure), "
+        f"256 px: {s256:.0f} steps/s, 2-env async: {vec:.0f} steps/s, "
+        f"2 independent processes: {procs:.0f} steps/s"
+    )
     print("128 px step, ms per part: " + ", ".join(f"{k} {v:.2f}" for k, v in parts.items()))
     print(json.dumps(result))
     return result

@@ -34,8 +34,10 @@ def main(n: int = 30) -> dict:
         "mesh_ground_truth_s": round(mesh_gt_s, 3),
         "floor_area_m2_range": [round(min(areas), 1), round(max(areas), 1)],
     }
-    print(f"{n} houses: median {result['median_s']} s, max {result['max_s']} s "
-          f"({result['budget_over_max']}x under the {BUDGET_S} s budget)")  # fmt: skip
+    print(
+        f"{n} houses: median {result['median_s']} s, max {result['max_s']} s "
+        f"({result['budget_over_max']}x under the {BUDGET_S} s budget)"
+    )
     print(json.dumps(result))
     return result
 

@@ -26,8 +26,9 @@ def poses_in(house, count: int, seed: int) -> np.ndarray:
     gt = house.ground_truth
     nav = np.argwhere(gt.navigable(0.25, 1.0))
     pick = nav[rng.choice(len(nav), size=count, replace=False)]
-    return np.c_[gt.centers(0)[pick[:, 0]], gt.centers(1)[pick[:, 1]],
-                 rng.uniform(-np.pi, np.pi, count)]  # fmt: skip
+    return np.c_[
+        gt.centers(0)[pick[:, 0]], gt.centers(1)[pick[:, 1]], rng.uniform(-np.pi, np.pi, count)
+    ]
 
 
 def octomap_states(tree, res: float) -> dict[tuple[int, int, int], int]:
@@ -80,8 +81,13 @@ def main() -> dict:
         times["ours"].append(time.perf_counter() - t0)
         for mode, tree in trees.items():
             t0 = time.perf_counter()
-            tree.insertPointCloud(points, frame.position, max_range=map_cfg.max_range,
-                                  lazy_eval=False, discretize=mode == "discretize")  # fmt: skip
+            tree.insertPointCloud(
+                points,
+                frame.position,
+                max_range=map_cfg.max_range,
+                lazy_eval=False,
+                discretize=mode == "discretize",
+            )
             times[mode].append(time.perf_counter() - t0)
 
     med = {k: float(np.median(v)) for k, v in times.items()}

@@ -53,9 +53,11 @@ def main() -> dict:
         "fcl_boxes": len(explorer_checker.boxes),
         "coverage_final": round(result.metrics["coverage_final"], 3),
     }
-    print(f"{len(cycles)} planning cycles: median {out['median_cycle_ms']} ms, p90 "
-          f"{out['p90_cycle_ms']} ms ({out['fuel_budget_over_median']}x inside FUEL's 100 ms); "
-          f"fcl {out['fcl_checks_per_s']:,} checks/s against {out['fcl_boxes']} boxes")  # fmt: skip
+    print(
+        f"{len(cycles)} planning cycles: median {out['median_cycle_ms']} ms, p90 "
+        f"{out['p90_cycle_ms']} ms ({out['fuel_budget_over_median']}x inside FUEL's 100 ms); "
+        f"fcl {out['fcl_checks_per_s']:,} checks/s against {out['fcl_boxes']} boxes"
+    )
     print(json.dumps(out))
     return out
 

@@ -65,8 +65,15 @@ def time_paper(timed_steps: int = 2) -> dict:
 
     def run(steps: int) -> float:
         t0 = time.perf_counter()
-        sample_occupancy(model, observed, sampler="ddpm", steps=steps, generator=generator,
-                         tokens=tokens, guidance=config.guidance)  # fmt: skip
+        sample_occupancy(
+            model,
+            observed,
+            sampler="ddpm",
+            steps=steps,
+            generator=generator,
+            tokens=tokens,
+            guidance=config.guidance,
+        )
         return time.perf_counter() - t0
 
     run(1)  # warm-up
@@ -109,14 +116,18 @@ def main(repeats: int = 10) -> dict:
         **{k: v for k, v in paper.items() if k != "paper_k4_s"},
         "torch_threads": torch.get_num_threads(),
     }
-    print(f"lean default ({lean.config.sampler}, {lean.config.steps} steps, "
-          f"{lean.num_parameters / 1e6:.2f} M params): {default_s:.3f} s for K = {K} "
-          f"(budget {BUDGET_S} s); {one_thread_s:.3f} s on one thread")  # fmt: skip
+    print(
+        f"lean default ({lean.config.sampler}, {lean.config.steps} steps, "
+        f"{lean.num_parameters / 1e6:.2f} M params): {default_s:.3f} s for K = {K} "
+        f"(budget {BUDGET_S} s); {one_thread_s:.3f} s on one thread"
+    )
     print(f"lean + RGB-D conditioning (guidance {lean_cond.config.guidance}): {lean_cond_s:.3f} s")
-    print(f"paper preset ({paper['paper_params'] / 1e6:.1f} M params): "
-          f"{paper['paper_step_s']:.2f} s per guided step x {paper['paper_steps']} "
-          f"+ {paper['paper_encoder_s']:.2f} s encoder = {paper['paper_k4_s']:.1f} s; "
-          f"lean default is {result['speedup']}x faster")  # fmt: skip
+    print(
+        f"paper preset ({paper['paper_params'] / 1e6:.1f} M params): "
+        f"{paper['paper_step_s']:.2f} s per guided step x {paper['paper_steps']} "
+        f"+ {paper['paper_encoder_s']:.2f} s encoder = {paper['paper_k4_s']:.1f} s; "
+        f"lean default is {result['speedup']}x faster"
+    )
     print(json.dumps(result))
     return result
 

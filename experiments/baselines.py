@@ -14,16 +14,27 @@ from pathlib import Path
 
 import numpy as np
 
-KEYS = ("coverage_final", "time_to_90_s", "pauses", "pause_time_s", "collisions",
-        "path_length_m", "end_reason")  # fmt: skip
+KEYS = (
+    "coverage_final",
+    "time_to_90_s",
+    "pauses",
+    "pause_time_s",
+    "collisions",
+    "path_length_m",
+    "end_reason",
+)
 
 
 def _episode(job: tuple[int, int, str, str]) -> dict:
     from scenesense_explore.planners import EpisodeConfig, ExplorerConfig, LatencyModel, run_episode
 
     house, seed, policy, latency = job
-    cfg = EpisodeConfig(seed=seed, explorer=ExplorerConfig(policy=policy),
-                        latency=LatencyModel(latency), time_limit_s=600.0)  # fmt: skip
+    cfg = EpisodeConfig(
+        seed=seed,
+        explorer=ExplorerConfig(policy=policy),
+        latency=LatencyModel(latency),
+        time_limit_s=600.0,
+    )
     m = run_episode(house, cfg).metrics
     return {"house": house, "seed": seed, "policy": policy, **{k: m[k] for k in KEYS}}
 
@@ -40,8 +51,12 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("experiments/results/baselines"))
     args = parser.parse_args()
-    jobs = [(h, s, p, args.latency) for h in seeds_for("test", args.houses)
-            for s in range(args.seeds) for p in ("conservative", "optimistic")]  # fmt: skip
+    jobs = [
+        (h, s, p, args.latency)
+        for h in seeds_for("test", args.houses)
+        for s in range(args.seeds)
+        for p in ("conservative", "optimistic")
+    ]
     with mp.get_context("spawn").Pool(args.workers, maxtasksperchild=1) as pool:
         rows = list(tqdm(pool.imap(_episode, jobs), total=len(jobs), desc="episodes"))
     args.out.mkdir(parents=True, exist_ok=True)
@@ -49,8 +64,11 @@ def main() -> None:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    summary = {"latency": args.latency, "houses": seeds_for("test", args.houses),
-               "seeds": args.seeds}  # fmt: skip
+    summary = {
+        "latency": args.latency,
+        "houses": seeds_for("test", args.houses),
+        "seeds": args.seeds,
+    }
     for policy in ("conservative", "optimistic"):
         sub = [r for r in rows if r["policy"] == policy]
         t90 = [r["time_to_90_s"] for r in sub if r["time_to_90_s"] is not None]

@@ -32,20 +32,26 @@ def main() -> None:
 
     data = load_eval_data(args.shard, args.max_samples)
     conditional, unconditional = Predictor.load(args.checkpoint), Predictor.load(args.unconditional)
-    settings = {"rgbd": (conditional, True), "no rgbd": (conditional, False),
-                "uncond net": (unconditional, False)}  # fmt: skip
+    settings = {
+        "rgbd": (conditional, True),
+        "no rgbd": (conditional, False),
+        "uncond net": (unconditional, False),
+    }
     result = {"shard": args.shard.name, "frames": len(data.gt), "settings": {}}
     for name, (predictor, use_rgbd) in settings.items():
         runs = [
-            evaluate_predictor(predictor, data, seed=seed, use_rgbd=use_rgbd, with_fid=False,
-                               progress=False)["model"]
+            evaluate_predictor(
+                predictor, data, seed=seed, use_rgbd=use_rgbd, with_fid=False, progress=False
+            )["model"]
             for seed in range(args.seeds)
-        ]  # fmt: skip
+        ]
         result["settings"][name] = {
-            score: {"per_seed": [round(r[score], 4) for r in runs],
-                    "mean": round(statistics.mean(r[score] for r in runs), 4)}
+            score: {
+                "per_seed": [round(r[score], 4) for r in runs],
+                "mean": round(statistics.mean(r[score] for r in runs), 4),
+            }
             for score in SCORES
-        }  # fmt: skip
+        }
         print(name, {s: v["mean"] for s, v in result["settings"][name].items()})
     args.out.write_text(json.dumps(result, indent=2))
     print(f"wrote {args.out}")

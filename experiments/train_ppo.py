@@ -61,8 +61,15 @@ def train(steps: int = 2048, envs: int = 1, seed: int = 0) -> dict:
 
     fns = [make_env(seed + i) for i in range(envs)]
     vec = VecMonitor(SubprocVecEnv(fns, start_method="spawn") if envs > 1 else DummyVecEnv(fns))
-    model = PPO("MlpPolicy", vec, n_steps=max(64, min(512, steps // envs)), batch_size=64,
-                seed=seed, verbose=0, policy_kwargs={"net_arch": [128, 128]})  # fmt: skip
+    model = PPO(
+        "MlpPolicy",
+        vec,
+        n_steps=max(64, min(512, steps // envs)),
+        batch_size=64,
+        seed=seed,
+        verbose=0,
+        policy_kwargs={"net_arch": [128, 128]},
+    )
     model.learn(total_timesteps=steps, progress_bar=False)
     returns = [ep["r"] for ep in model.ep_info_buffer]
     vec.close()

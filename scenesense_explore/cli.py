@@ -14,9 +14,11 @@ def _house_from_args(args: argparse.Namespace):
 
     if args.mesh:
         return house_from_mesh(
-            args.mesh, up_axis=args.up_axis, unit_scale=args.unit_scale,
+            args.mesh,
+            up_axis=args.up_axis,
+            unit_scale=args.unit_scale,
             allow_non_manifold=args.allow_non_manifold,
-        )  # fmt: skip
+        )
     return generate_house(args.seed)
 
 
@@ -59,15 +61,18 @@ def _episode_config(args: argparse.Namespace):
     from scenesense_explore.sensors import CameraConfig
 
     explorer = ExplorerConfig(
-        policy=args.planner, goal_rule=args.goal_rule,
+        policy=args.planner,
+        goal_rule=args.goal_rule,
         ompl=OmplConfig(planner=args.ompl_planner, iterations=args.iterations),
-    )  # fmt: skip
+    )
     return EpisodeConfig(
-        seed=args.seed, explorer=explorer,
+        seed=args.seed,
+        explorer=explorer,
         latency=LatencyModel(args.latency, args.latency_s),
         camera=CameraConfig(width=args.resolution, height=args.resolution),
-        time_limit_s=args.time_limit, coverage_target=args.coverage_target,
-    )  # fmt: skip
+        time_limit_s=args.time_limit,
+        coverage_target=args.coverage_target,
+    )
 
 
 def _house_spec(text: str):
@@ -102,8 +107,19 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     rows = []
     for policy in ("conservative", "optimistic"):
-        ns = build_parser().parse_args(["explore", "--house", str(house), "--planner", policy,
-                                        "--out", str(out / policy), "--seed", "0"])  # fmt: skip
+        ns = build_parser().parse_args(
+            [
+                "explore",
+                "--house",
+                str(house),
+                "--planner",
+                policy,
+                "--out",
+                str(out / policy),
+                "--seed",
+                "0",
+            ]
+        )
         result = run_episode(house, _episode_config(ns), progress=True)
         write_episode(result, out / policy)
         rows.append(result.metrics)
@@ -115,9 +131,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _table(rows: list[dict]) -> str:
-    cols = [("policy", "{}"), ("coverage_final", "{:.1%}"), ("time_to_90_s", "{:.1f}"),
-            ("pauses", "{}"), ("pause_time_s", "{:.1f}"), ("collisions", "{}"),
-            ("path_length_m", "{:.1f}"), ("planning_ms_median", "{:.1f}")]  # fmt: skip
+    cols = [
+        ("policy", "{}"),
+        ("coverage_final", "{:.1%}"),
+        ("time_to_90_s", "{:.1f}"),
+        ("pauses", "{}"),
+        ("pause_time_s", "{:.1f}"),
+        ("collisions", "{}"),
+        ("path_length_m", "{:.1f}"),
+        ("planning_ms_median", "{:.1f}"),
+    ]
     head = " | ".join(c for c, _ in cols)
     lines = [head, "-" * len(head)]
     for r in rows:
@@ -129,8 +152,13 @@ def cmd_datagen(args: argparse.Namespace) -> int:
     """Record predictor training data by exploring the houses of a split."""
     from scenesense_explore.planners.datagen import DatagenConfig, generate
 
-    cfg = DatagenConfig(split=args.split, houses=args.houses, episode_time_s=args.episode_time,
-                        record_every_s=args.record_every, seed=args.seed)  # fmt: skip
+    cfg = DatagenConfig(
+        split=args.split,
+        houses=args.houses,
+        episode_time_s=args.episode_time,
+        record_every_s=args.record_every,
+        seed=args.seed,
+    )
     paths = generate(cfg, Path(args.out))
     print(f"{len(paths)} shards in {args.out}")
     return 0
@@ -143,12 +171,20 @@ def cmd_train(args: argparse.Namespace) -> int:
     from scenesense_explore.predictor.training import train
 
     result = train(
-        args.data, args.preset, args.out, steps=args.steps, batch_size=args.batch_size,
-        lr=args.lr, warmup=args.warmup, seed=args.seed, device=args.device,
-        resume=not args.no_resume, checkpoint_every=args.checkpoint_every,
+        args.data,
+        args.preset,
+        args.out,
+        steps=args.steps,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        warmup=args.warmup,
+        seed=args.seed,
+        device=args.device,
+        resume=not args.no_resume,
+        checkpoint_every=args.checkpoint_every,
         conditioning=args.conditioning,
         metadata={"command": "scenesense-explore " + shlex.join(sys.argv[1:])},
-    )  # fmt: skip
+    )
     print(result)
     return 0
 
@@ -161,8 +197,9 @@ def cmd_predict_eval(args: argparse.Namespace) -> int:
 
     predictor = Predictor.load(args.checkpoint)
     data = args.data or Path("runs/data") / args.split
-    result = evaluate_predictor(predictor, data, k=args.k, steps=args.steps, seed=args.seed,
-                                max_samples=args.max_samples)  # fmt: skip
+    result = evaluate_predictor(
+        predictor, data, k=args.k, steps=args.steps, seed=args.seed, max_samples=args.max_samples
+    )
     result["split"] = args.split
     result["data"] = str(data)
     out = Path(args.out)
@@ -190,9 +227,15 @@ def cmd_predict_ablation(args: argparse.Namespace) -> int:
         if unconditional.conditional:
             raise ValueError(f"--unconditional {args.unconditional} is a conditional model")
     data = args.data or Path("runs/data") / "test"
-    table = run_ablation(predictor, data, Path(args.out), house=args.house,
-                         max_samples=args.max_samples, seed=args.seed,
-                         unconditional=unconditional)  # fmt: skip
+    table = run_ablation(
+        predictor,
+        data,
+        Path(args.out),
+        house=args.house,
+        max_samples=args.max_samples,
+        seed=args.seed,
+        unconditional=unconditional,
+    )
     print(table)
     return 0
 
@@ -211,16 +254,24 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--mesh", type=Path, help="a .glb/.gltf/.obj/.ply house mesh instead")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--format", choices=["ply", "glb", "obj"], default="ply", help="mesh format")
-    p.add_argument("--up-axis", choices=["auto", "x", "y", "z"], default="auto",
-                   help="up axis of --mesh (auto: y for glTF, z otherwise)")  # fmt: skip
+    p.add_argument(
+        "--up-axis",
+        choices=["auto", "x", "y", "z"],
+        default="auto",
+        help="up axis of --mesh (auto: y for glTF, z otherwise)",
+    )
     p.add_argument("--unit-scale", type=float, default=1.0, help="--mesh units to metres")
     p.add_argument("--allow-non-manifold", action="store_true", help="accept non-manifold meshes")
     p.set_defaults(func=cmd_house)
 
     p = sub.add_parser("explore", help="run one exploration episode and write its metrics")
     p.add_argument("--house", default="9", help="procedural seed or mesh path (default 9, test)")
-    p.add_argument("--planner", choices=["conservative", "optimistic"], default="conservative",
-                   help="how unknown space counts for collision checking")  # fmt: skip
+    p.add_argument(
+        "--planner",
+        choices=["conservative", "optimistic"],
+        default="conservative",
+        help="how unknown space counts for collision checking",
+    )
     p.add_argument("--seed", type=int, default=0, help="episode seed")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--goal-rule", choices=["utility", "nearest"], default="utility")
@@ -230,8 +281,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="RRTConnect, RRTstar, InformedRRTstar, BITstar, PRMstar, FMT, AORRTC",
     )
     p.add_argument("--iterations", type=int, default=4000, help="OMPL iteration budget")
-    p.add_argument("--latency", choices=["measured", "zero", "fixed"], default="measured",
-                   help="how planning compute is charged to simulated time")  # fmt: skip
+    p.add_argument(
+        "--latency",
+        choices=["measured", "zero", "fixed"],
+        default="measured",
+        help="how planning compute is charged to simulated time",
+    )
     p.add_argument("--latency-s", type=float, default=0.1, help="seconds per plan for 'fixed'")
     p.add_argument("--resolution", type=int, default=128, help="camera pixels per side")
     p.add_argument("--time-limit", type=float, default=600.0, help="simulated seconds")
@@ -251,8 +306,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train the occupancy diffusion model")
     p.add_argument("--data", type=Path, required=True, help="folder of datagen shards")
     p.add_argument("--preset", choices=["lean", "paper"], default="lean")
-    p.add_argument("--conditioning", action=argparse.BooleanOptionalAction, default=None,
-                   help="RGB-D conditioning (default: the preset's)")  # fmt: skip
+    p.add_argument(
+        "--conditioning",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="RGB-D conditioning (default: the preset's)",
+    )
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--steps", type=int, default=20_000)
     p.add_argument("--batch-size", type=int, default=16)
@@ -279,9 +338,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", type=Path, default=None, help="test shards (default runs/data/test)")
     p.add_argument("--house", default=None, help="shard file name (default: the first)")
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped model")
-    p.add_argument("--unconditional", type=Path, default=None,
-                   help="for a conditional --checkpoint: the inpainting-only model its "
-                   "conditioning-off row compares with (default: the shipped model)")  # fmt: skip
+    p.add_argument(
+        "--unconditional",
+        type=Path,
+        default=None,
+        help="for a conditional --checkpoint: the inpainting-only model its "
+        "conditioning-off row compares with (default: the shipped model)",
+    )
     p.add_argument("--max-samples", type=int, default=48)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("experiments/results/predictor"))

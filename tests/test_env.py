@@ -21,8 +21,13 @@ def make(action_type="velocity", **kw):
 @pytest.mark.parametrize("action_type", ACTION_TYPES)
 def test_check_env_passes(action_type):
     # made through the registry, so that check_env also tries the other render modes
-    env = gym.make("SceneSenseExplore-v0", house=0, camera=SMALL, action_type=action_type,
-                   render_mode="rgb_array").unwrapped  # fmt: skip
+    env = gym.make(
+        "SceneSenseExplore-v0",
+        house=0,
+        camera=SMALL,
+        action_type=action_type,
+        render_mode="rgb_array",
+    ).unwrapped
     check_env(env, skip_render_check=False)
 
 
@@ -89,8 +94,9 @@ def test_observations_and_reward():
 
 
 def test_subset_of_observations():
-    env = gym.make("SceneSenseExplore-v0", house=0, camera=SMALL,
-                   observations=("pose", "local_map")).unwrapped  # fmt: skip
+    env = gym.make(
+        "SceneSenseExplore-v0", house=0, camera=SMALL, observations=("pose", "local_map")
+    ).unwrapped
     obs, _ = env.reset(seed=0)
     assert set(obs) == {"pose", "local_map"}
     check_env(env)

@@ -118,8 +118,13 @@ def test_planned_paths_never_cross_an_occupied_voxel(name):
     obstacles, key_lo = wall_world()
     checker = FclCollisionChecker(obstacles, key_lo, V, 0.25, (0.05, 1.0))
     bounds = np.array([[0.0, 0.0], [6.0, 4.0]])
-    path = plan_path(checker.is_free, np.array([1.0, 1.0]), np.array([5.0, 1.0]), bounds,
-                     OmplConfig(planner=name, iterations=3000))  # fmt: skip
+    path = plan_path(
+        checker.is_free,
+        np.array([1.0, 1.0]),
+        np.array([5.0, 1.0]),
+        bounds,
+        OmplConfig(planner=name, iterations=3000),
+    )
     assert path is not None
     np.testing.assert_allclose(path[0], [1, 1]) and np.testing.assert_allclose(path[-1], [5, 1])
     dense = np.concatenate([np.linspace(a, b, 60) for a, b in itertools.pairwise(path)])
@@ -159,7 +164,7 @@ def test_metrics_of_a_scripted_trajectory_are_exact():
             "collisions": i // 5,
             "collision_time_s": 0.02 * i,
         }
-        rec.step(info, speeds[i], waiting[i])  # fmt: skip
+        rec.step(info, speeds[i], waiting[i])
     rec.plan(0.0, 0.010, 0.010, "ok", "start")
     rec.plan(0.3, 0.030, 0.030, "no_path", "path_invalid")
     m = rec.summary()
@@ -186,9 +191,14 @@ def test_latency_models():
 def test_episode_ends_with_a_reason_in_a_closed_room(tmp_path):
     from scenesense_explore.houses import Box, boxes_to_mesh, export_mesh
 
-    room = [Box((-2, -2, -0.1), (2, 2, 0.0)), Box((-2, -2, 2.5), (2, 2, 2.6)),
-            Box((-2, -2, 0), (-1.8, 2, 2.5)), Box((1.8, -2, 0), (2, 2, 2.5)),
-            Box((-1.8, -2, 0), (1.8, -1.8, 2.5)), Box((-1.8, 1.8, 0), (1.8, 2, 2.5))]  # fmt: skip
+    room = [
+        Box((-2, -2, -0.1), (2, 2, 0.0)),
+        Box((-2, -2, 2.5), (2, 2, 2.6)),
+        Box((-2, -2, 0), (-1.8, 2, 2.5)),
+        Box((1.8, -2, 0), (2, 2, 2.5)),
+        Box((-1.8, -2, 0), (1.8, -1.8, 2.5)),
+        Box((-1.8, 1.8, 0), (1.8, 2, 2.5)),
+    ]
     path = export_mesh(boxes_to_mesh(room), tmp_path / "room.ply")
     cfg = EpisodeConfig(latency=LatencyModel("zero"), time_limit_s=60, coverage_target=1.0)
     result = run_episode(str(path), cfg)
@@ -198,9 +208,25 @@ def test_episode_ends_with_a_reason_in_a_closed_room(tmp_path):
 
 def run_cli(tmp_path, name):
     out = tmp_path / name
-    cmd = [sys.executable, "-m", "scenesense_explore.cli", "explore", "--house", "9",
-           "--seed", "3", "--latency", "fixed", "--latency-s", "0.05", "--time-limit", "25",
-           "--out", str(out), "--quiet"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "scenesense_explore.cli",
+        "explore",
+        "--house",
+        "9",
+        "--seed",
+        "3",
+        "--latency",
+        "fixed",
+        "--latency-s",
+        "0.05",
+        "--time-limit",
+        "25",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     subprocess.run(cmd, check=True, capture_output=True, timeout=300)
     return json.loads((out / "metrics.json").read_text()), out
 
@@ -212,8 +238,15 @@ def test_same_seed_gives_the_same_metrics_json(tmp_path):
         tmp_path / "b" / "metrics.json"
     ).read_bytes()
     assert a["path_length_m"] > 1.0
-    for key in ("coverage_final", "time_to_90_s", "pauses", "pause_time_s", "collisions",
-                "path_length_m", "latency_model"):  # fmt: skip
+    for key in (
+        "coverage_final",
+        "time_to_90_s",
+        "pauses",
+        "pause_time_s",
+        "collisions",
+        "path_length_m",
+        "latency_model",
+    ):
         assert key in a
     assert "planning_ms_median" in json.loads((out / "timing.json").read_text())
     for name in ("trajectory.csv", "coverage.png", "run.png"):

@@ -42,15 +42,22 @@ from scenesense_explore.predictor.report import run_ablation
 from scenesense_explore.predictor.sampling import sample_occupancy, training_scheduler
 from scenesense_explore.predictor.training import latest_checkpoint
 
-TINY_UNET = UNetConfig((8, 16), (False, True), layers_per_block=1, attention_head_dim=8,
-                       norm_num_groups=4)  # fmt: skip
-TINY = PredictorConfig(name="tiny", unet=TINY_UNET, sampler="ddpm", steps=3, guidance=1.0,
-                       noise_skip=True)  # fmt: skip
+TINY_UNET = UNetConfig(
+    (8, 16), (False, True), layers_per_block=1, attention_head_dim=8, norm_num_groups=4
+)
+TINY = PredictorConfig(
+    name="tiny", unet=TINY_UNET, sampler="ddpm", steps=3, guidance=1.0, noise_skip=True
+)
 TINY_COND = PredictorConfig(
-    name="tiny-cond", unet=TINY_UNET, cross_attention_dim=8, sampler="ddpm", steps=3,
-    encoder=PointEncoderConfig(num_points=64, centroids=(16, 4), neighbours=(8, 4),
-                               mlps=((8,), (8,)), sampling="fps"),
-)  # fmt: skip
+    name="tiny-cond",
+    unet=TINY_UNET,
+    cross_attention_dim=8,
+    sampler="ddpm",
+    steps=3,
+    encoder=PointEncoderConfig(
+        num_points=64, centroids=(16, 4), neighbours=(8, 4), mlps=((8,), (8,)), sampling="fps"
+    ),
+)
 SCALE = np.array([4.0, 4.0, 2.3, 1.0, 1.0, 1.0], np.float32)
 
 
@@ -99,8 +106,9 @@ def test_output_equals_observation_on_observed_voxels(
 ):
     local_map = random_map(seed, p_unknown)
     predictor, rgbd = (tiny_cond, random_cloud(seed)) if conditional else (tiny, None)
-    out = predictor.predict(local_map, rgbd=rgbd, k=2, steps=2, sampler=sampler, seed=seed,
-                            guidance=3.0)  # fmt: skip
+    out = predictor.predict(
+        local_map, rgbd=rgbd, k=2, steps=2, sampler=sampler, seed=seed, guidance=3.0
+    )
     assert out.vote.dtype == np.float32 and out.vote.shape == GRID_SHAPE
     assert out.samples.dtype == bool and out.samples.shape == (2, *GRID_SHAPE)
     assert out.vote.min() >= 0 and out.vote.max() <= 1
@@ -169,8 +177,9 @@ def test_inpainting_with_the_exact_denoiser_completes_the_observed_grid(sampler,
         local_map[:20] = rooms[seen, :20]
         observed = torch.from_numpy(np.ascontiguousarray(to_model_layout(local_map)))[None]
         generator = torch.Generator().manual_seed(seen)
-        x = sample_occupancy(oracle, observed.repeat(2, 1, 1, 1), sampler=sampler, steps=steps,
-                             generator=generator)  # fmt: skip
+        x = sample_occupancy(
+            oracle, observed.repeat(2, 1, 1, 1), sampler=sampler, steps=steps, generator=generator
+        )
         completed = from_model_layout((x > 0).numpy())
         assert (completed == rooms[seen]).all()
 
@@ -295,23 +304,43 @@ def _synthetic_shards(directory, n=24, with_points=True):
     local_map = np.where(seen, gt.astype(np.int8), -1).astype(np.int8)
     points = (rng.random((n, 80, 6)) * SCALE).astype(np.float32) if with_points else None
     half = n // 2
-    write_shard(directory / "shard_000.npz", local_map[:half], gt[:half],
-                None if points is None else points[:half])  # fmt: skip
-    write_shard(directory / "shard_001.npz", local_map[half:], gt[half:],
-                None if points is None else points[half:])  # fmt: skip
+    write_shard(
+        directory / "shard_000.npz",
+        local_map[:half],
+        gt[:half],
+        None if points is None else points[:half],
+    )
+    write_shard(
+        directory / "shard_001.npz",
+        local_map[half:],
+        gt[half:],
+        None if points is None else points[half:],
+    )
     return local_map, gt
 
 
 def test_tiny_training_lowers_the_loss_and_loads(tmp_path):
     _synthetic_shards(tmp_path / "data", with_points=False)
-    result = train(tmp_path / "data", TINY, tmp_path / "run", steps=30, batch_size=4, lr=3e-3,
-                   warmup=3, log_every=10, checkpoint_every=30, progress=False)  # fmt: skip
+    result = train(
+        tmp_path / "data",
+        TINY,
+        tmp_path / "run",
+        steps=30,
+        batch_size=4,
+        lr=3e-3,
+        warmup=3,
+        log_every=10,
+        checkpoint_every=30,
+        progress=False,
+    )
     assert result.start_step == 0 and len(result.losses) == 30
     assert np.mean(result.losses[-5:]) < 0.95 * np.mean(result.losses[:5])
     log = (tmp_path / "run" / "loss_log.csv").read_text().splitlines()
     assert log[0] == "step,loss,lr,elapsed_s" and [r.split(",")[0] for r in log[1:]] == [
-        "10", "20", "30"
-    ]  # fmt: skip
+        "10",
+        "20",
+        "30",
+    ]
     predictor = Predictor.load(result.model_dir)
     assert predictor.metadata["steps"] == 30 and "final_loss" in predictor.metadata
     local_map = random_map(3)
@@ -321,8 +350,9 @@ def test_tiny_training_lowers_the_loss_and_loads(tmp_path):
 
 def test_resume_continues_from_the_saved_step_exactly(tmp_path):
     _synthetic_shards(tmp_path / "data")
-    kw = dict(steps=8, batch_size=3, lr=2e-3, warmup=2, log_every=2, checkpoint_every=4,
-              progress=False)  # fmt: skip
+    kw = dict(
+        steps=8, batch_size=3, lr=2e-3, warmup=2, log_every=2, checkpoint_every=4, progress=False
+    )
     straight = train(tmp_path / "data", TINY_COND, tmp_path / "a", **kw)
     # the same run interrupted after its step-4 checkpoint
     shutil.copytree(tmp_path / "a", tmp_path / "b")
@@ -342,8 +372,11 @@ def test_resume_continues_from_the_saved_step_exactly(tmp_path):
 
 
 def test_bad_shards_name_the_file(tmp_path):
-    np.savez(tmp_path / "bad.npz", local_map=np.zeros((2, 40, 40, 23), np.int8),
-             gt=np.zeros((2, 40, 40, 22), bool))  # fmt: skip
+    np.savez(
+        tmp_path / "bad.npz",
+        local_map=np.zeros((2, 40, 40, 23), np.int8),
+        gt=np.zeros((2, 40, 40, 22), bool),
+    )
     with pytest.raises(ValueError, match=r"bad\.npz"):
         load_shards(tmp_path)
     with pytest.raises(FileNotFoundError):
@@ -388,8 +421,7 @@ def test_metrics():
 
 def test_evaluate_predictor_reports_model_and_running_map(tmp_path, tiny):
     _synthetic_shards(tmp_path / "data", n=6, with_points=False)
-    report = evaluate_predictor(tiny, tmp_path / "data", k=2, steps=2, batch_size=4,
-                                progress=False)  # fmt: skip
+    report = evaluate_predictor(tiny, tmp_path / "data", k=2, steps=2, batch_size=4, progress=False)
     assert report["n_frames"] == 6 and report["settings"]["rgbd"] is False
     for who in ("model", "running_map"):
         for key in ("f1", "iou_unobserved", "f1_unobserved", "mmd"):
@@ -400,8 +432,9 @@ def test_evaluate_predictor_reports_model_and_running_map(tmp_path, tiny):
 
 def test_ablation_covers_the_papers_three_ablations(tmp_path, tiny, tiny_cond):
     _synthetic_shards(tmp_path / "data", n=4)
-    table = run_ablation(tiny_cond, tmp_path / "data", tmp_path / "out", max_samples=2,
-                         unconditional=tiny)  # fmt: skip
+    table = run_ablation(
+        tiny_cond, tmp_path / "data", tmp_path / "out", max_samples=2, unconditional=tiny
+    )
     summary = json.loads((tmp_path / "out" / "ablation.json").read_text())
     settings_of = {}
     for row in summary["rows"]:

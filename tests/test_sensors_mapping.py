@@ -158,8 +158,9 @@ def test_map_agrees_with_octomap_on_a_recorded_sequence():
         frame = cam.render(x, y, yaw + step * np.pi / 3)
         m.integrate(frame)
         pts, _ = frame.points()
-        tree.insertPointCloud(pts, frame.position, max_range=cfg.max_range,
-                              lazy_eval=False, discretize=False)  # fmt: skip
+        tree.insertPointCloud(
+            pts, frame.position, max_range=cfg.max_range, lazy_eval=False, discretize=False
+        )
     state, lo = m.states()
     keys = np.argwhere(state >= 0)
     same = 0
@@ -242,8 +243,10 @@ def open3d_reference(mesh, rays, max_range):
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))  # fmt: skip
+    scene.add_triangles(
+        o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+        o3d.core.Tensor(mesh.faces.astype(np.uint32)),
+    )
     hit = scene.cast_rays(o3d.core.Tensor(rays))
     t, face, normal = (hit[k].numpy() for k in ("t_hit", "primitive_ids", "primitive_normals"))
     seen = t <= max_range
@@ -254,8 +257,12 @@ def open3d_reference(mesh, rays, max_range):
     return np.where(seen, t, 0), rgb
 
 
-@given(seed=st.integers(0, 40), pitch=st.floats(-40, 30), cell=st.floats(0, 1),
-       yaw=st.floats(-np.pi, np.pi))  # fmt: skip
+@given(
+    seed=st.integers(0, 40),
+    pitch=st.floats(-40, 30),
+    cell=st.floats(0, 1),
+    yaw=st.floats(-np.pi, np.pi),
+)
 @settings(max_examples=25, deadline=None)
 def test_closed_form_floor_and_ceiling_render_as_open3d_does(seed, pitch, cell, yaw):
     house = generate_house(seed)
@@ -371,8 +378,11 @@ def test_a_mesh_of_only_spanning_planes_renders_without_open3d_faces():
 
 
 def test_small_floor_triangles_stay_with_open3d():
-    tiles = [Box((x, y, -0.1), (x + 0.5, y + 0.5, 0.0), kind="floor")
-             for x in np.arange(-2, 2, 0.5) for y in np.arange(-2, 2, 0.5)]  # fmt: skip
+    tiles = [
+        Box((x, y, -0.1), (x + 0.5, y + 0.5, 0.0), kind="floor")
+        for x in np.arange(-2, 2, 0.5)
+        for y in np.arange(-2, 2, 0.5)
+    ]
     assert not spanning_horizontal_faces(boxes_to_mesh(tiles)).any()
 
 

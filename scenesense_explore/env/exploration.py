@@ -168,8 +168,9 @@ class SceneSenseExploreEnv(gym.Env):
         """The action as plain Python numbers (an index, or two floats) once it is valid."""
         if self.action_type == "discrete":
             if not (np.ndim(action) == 0 and float(action) in (0, 1, 2)):
-                raise ValueError(f"discrete action must be 0, 1 or 2 ({DISCRETE_ACTIONS}), "
-                                 f"got {action!r}")  # fmt: skip
+                raise ValueError(
+                    f"discrete action must be 0, 1 or 2 ({DISCRETE_ACTIONS}), got {action!r}"
+                )
             return int(action)
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (2,):
@@ -202,8 +203,9 @@ class SceneSenseExploreEnv(gym.Env):
         cfg = self.robot_config
         if self.action_type == "velocity":
             linear, angular = action
-            return self.robot.step(linear * cfg.max_speed, angular * cfg.max_turn_rate,
-                                   self.control_dt)  # fmt: skip
+            return self.robot.step(
+                linear * cfg.max_speed, angular * cfg.max_turn_rate, self.control_dt
+            )
         if self.action_type == "discrete":
             x, y, yaw = self.robot.pose
             if action == 0:
@@ -213,8 +215,9 @@ class SceneSenseExploreEnv(gym.Env):
             return self.drive_to(None, yaw + turn, timeout=3.0)
         x, y, yaw = self.robot.pose
         dx, dy = action[0] * self.waypoint_range, action[1] * self.waypoint_range
-        target = np.array([x + dx * np.cos(yaw) - dy * np.sin(yaw),
-                           y + dx * np.sin(yaw) + dy * np.cos(yaw)])  # fmt: skip
+        target = np.array(
+            [x + dx * np.cos(yaw) - dy * np.sin(yaw), y + dx * np.sin(yaw) + dy * np.cos(yaw)]
+        )
         return self.drive_to(target, None, timeout=8.0)
 
     def drive_to(

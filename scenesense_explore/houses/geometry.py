@@ -11,15 +11,21 @@ _BOX_CORNERS = np.array([[(i >> 0) & 1, (i >> 1) & 1, (i >> 2) & 1] for i in ran
 # Twelve outward-facing triangles (counter-clockwise seen from outside).
 _BOX_FACES = np.array(
     [
-        [0, 2, 3], [0, 3, 1],  # z-
-        [4, 5, 7], [4, 7, 6],  # z+
-        [0, 1, 5], [0, 5, 4],  # y-
-        [2, 6, 7], [2, 7, 3],  # y+
-        [0, 4, 6], [0, 6, 2],  # x-
-        [1, 3, 7], [1, 7, 5],  # x+
+        [0, 2, 3],
+        [0, 3, 1],  # z-
+        [4, 5, 7],
+        [4, 7, 6],  # z+
+        [0, 1, 5],
+        [0, 5, 4],  # y-
+        [2, 6, 7],
+        [2, 7, 3],  # y+
+        [0, 4, 6],
+        [0, 6, 2],  # x-
+        [1, 3, 7],
+        [1, 7, 5],  # x+
     ],
     dtype=np.int32,
-)  # fmt: skip
+)
 
 
 @dataclass

@@ -192,24 +192,35 @@ class _Builder:
         cfg, t = self.cfg, self.t
         half = t / 2
         self.boxes.append(
-            Box((-half, -half, -cfg.voxel_size), (width + half, depth + half, 0.0),
-                self.color("floor"), "floor")
-        )  # fmt: skip
+            Box(
+                (-half, -half, -cfg.voxel_size),
+                (width + half, depth + half, 0.0),
+                self.color("floor"),
+                "floor",
+            )
+        )
         if cfg.ceiling:
             self.boxes.append(
-                Box((-half, -half, cfg.wall_height),
+                Box(
+                    (-half, -half, cfg.wall_height),
                     (width + half, depth + half, cfg.wall_height + 0.1),
-                    self.color("ceiling"), "ceiling")
-            )  # fmt: skip
+                    self.color("ceiling"),
+                    "ceiling",
+                )
+            )
         horizontals = [w for w in self.walls if w.horizontal]
         wall_color = self.color("wall")
         for w in self.walls:
             span = (w.start - half, w.end + half) if w.horizontal else (w.start, w.end)
-            cuts = [] if w.horizontal else [
-                (h.coord - half, h.coord + half)
-                for h in horizontals
-                if h.start - half <= w.coord <= h.end + half
-            ]  # fmt: skip
+            cuts = (
+                []
+                if w.horizontal
+                else [
+                    (h.coord - half, h.coord + half)
+                    for h in horizontals
+                    if h.start - half <= w.coord <= h.end + half
+                ]
+            )
             solid = _subtract(span, cuts + w.doors)
             lintel = [p for d in w.doors for p in _subtract(_intersect(span, [d])[0], cuts)]
             for (a, b), z0 in [(p, 0.0) for p in solid] + [(p, cfg.door_height) for p in lintel]:
@@ -279,8 +290,11 @@ class _Builder:
 
     def _place_table_set(self, item: str, room: Rect) -> bool:
         rng = self.rng
-        kind = {"coffee_table": (1.0, 0.6, 0.45), "dining_set": (1.4, 0.85, 0.75),
-                "desk_set": (1.2, 0.6, 0.75)}[item]  # fmt: skip
+        kind = {
+            "coffee_table": (1.0, 0.6, 0.45),
+            "dining_set": (1.4, 0.85, 0.75),
+            "desk_set": (1.2, 0.6, 0.75),
+        }[item]
         w, d, h = kind
         x0, y0, x1, y1 = room
         margin = 0.7 if item != "desk_set" else 0.0
@@ -295,13 +309,20 @@ class _Builder:
                 return False
             cx = rng.uniform(x0 + margin + w / 2, x1 - margin - w / 2)
             cy = rng.uniform(y0 + margin + d / 2, y1 - margin - d / 2)
-            rect = (_snap(cx - w / 2, 0.01), _snap(cy - d / 2, 0.01),
-                    _snap(cx + w / 2, 0.01), _snap(cy + d / 2, 0.01))  # fmt: skip
+            rect = (
+                _snap(cx - w / 2, 0.01),
+                _snap(cy - d / 2, 0.01),
+                _snap(cx + w / 2, 0.01),
+                _snap(cy + d / 2, 0.01),
+            )
         boxes = self._table(rect, h)
         footprint = rect
         if item != "coffee_table":
-            seats = [(rect[0] + 0.15, rect[0] + 0.6)] if item == "desk_set" else [
-                (rect[0] + 0.1, rect[0] + 0.55), (rect[2] - 0.55, rect[2] - 0.1)]  # fmt: skip
+            seats = (
+                [(rect[0] + 0.15, rect[0] + 0.6)]
+                if item == "desk_set"
+                else [(rect[0] + 0.1, rect[0] + 0.55), (rect[2] - 0.55, rect[2] - 0.1)]
+            )
             sides = ["front"] if item == "desk_set" else ["south", "north"]
             for s0, s1 in seats:
                 for s in sides:
@@ -320,13 +341,21 @@ class _Builder:
         return self._commit(footprint, boxes)
 
     def _inside(self, rect: Rect, room: Rect) -> bool:
-        return (rect[0] >= room[0] - 1e-9 and rect[1] >= room[1] - 1e-9
-                and rect[2] <= room[2] + 1e-9 and rect[3] <= room[3] + 1e-9)  # fmt: skip
+        return (
+            rect[0] >= room[0] - 1e-9
+            and rect[1] >= room[1] - 1e-9
+            and rect[2] <= room[2] + 1e-9
+            and rect[3] <= room[3] + 1e-9
+        )
 
     def _commit(self, rect: Rect, boxes: list[Box]) -> bool:
         def hits(r: Rect, gap: float) -> bool:
-            return r[0] < rect[2] + gap and rect[0] < r[2] + gap and r[1] < rect[3] + gap and (
-                rect[1] < r[3] + gap)  # fmt: skip
+            return (
+                r[0] < rect[2] + gap
+                and rect[0] < r[2] + gap
+                and r[1] < rect[3] + gap
+                and (rect[1] < r[3] + gap)
+            )
 
         if any(hits(r, 0.0) for r in self.keepout) or any(
             hits(r, 0.05) for r in self.furniture_rects
@@ -345,17 +374,22 @@ class _Builder:
     # ---------------------------------------------------------------- shapes
     def _furniture_boxes(self, item: str, rect: Rect, side: int, height: float) -> list[Box]:
         x0, y0, x1, y1 = rect
-        color = self.color("nightstand" if item == "console" else
-                           "counter" if item == "vanity" else item)  # fmt: skip
+        color = self.color(
+            "nightstand" if item == "console" else "counter" if item == "vanity" else item
+        )
         if item == "bed":  # mattress plus a headboard against the wall
             head = 0.08
             hb, body = _split_rect(rect, side, head)
-            return [Box((*hb[:2], 0.0), (*hb[2:], 1.0), self.color("headboard"), "bed"),
-                    Box((*body[:2], 0.0), (*body[2:], height), color, "bed")]  # fmt: skip
+            return [
+                Box((*hb[:2], 0.0), (*hb[2:], 1.0), self.color("headboard"), "bed"),
+                Box((*body[:2], 0.0), (*body[2:], height), color, "bed"),
+            ]
         if item == "sofa":  # back against the wall, lower seat in front
             back, seat = _split_rect(rect, side, 0.2)
-            return [Box((*back[:2], 0.0), (*back[2:], height), color, "sofa"),
-                    Box((*seat[:2], 0.0), (*seat[2:], 0.45), color, "sofa")]  # fmt: skip
+            return [
+                Box((*back[:2], 0.0), (*back[2:], height), color, "sofa"),
+                Box((*seat[:2], 0.0), (*seat[2:], 0.45), color, "sofa"),
+            ]
         return [Box((x0, y0, 0.0), (x1, y1, height), color, item)]
 
     def _table(self, rect: Rect, height: float) -> list[Box]:

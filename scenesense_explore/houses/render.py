@@ -56,8 +56,16 @@ def save_house_picture(house: House, path: str | Path, title: str | None = None)
     ax.imshow(img, extent=(x0, x1, y0, y1), interpolation="nearest")
     for room in house.rooms:
         cx, cy = (room.rect[0] + room.rect[2]) / 2, (room.rect[1] + room.rect[3]) / 2
-        ax.text(cx, cy, room.name, ha="center", va="center", fontsize=8, alpha=0.8,
-                bbox={"boxstyle": "round", "fc": "white", "alpha": 0.6, "lw": 0})  # fmt: skip
+        ax.text(
+            cx,
+            cy,
+            room.name,
+            ha="center",
+            va="center",
+            fontsize=8,
+            alpha=0.8,
+            bbox={"boxstyle": "round", "fc": "white", "alpha": 0.6, "lw": 0},
+        )
     sx, sy, yaw = house.start_pose
     ax.plot(sx, sy, "o", color="tab:red", ms=8)
     ax.arrow(sx, sy, 0.6 * np.cos(yaw), 0.6 * np.sin(yaw), color="tab:red", width=0.05)

@@ -91,8 +91,13 @@ class OccupancyMap:
         self.config = config or MapConfig()
         c = self.config
         # log-odds of a hit, of a miss, the clamps and the occupied threshold, for the kernels
-        self._params = (_logit(c.prob_hit), _logit(c.prob_miss), _logit(c.clamp_min),
-                        _logit(c.clamp_max), np.float32(_logit(c.occupied_threshold)))  # fmt: skip
+        self._params = (
+            _logit(c.prob_hit),
+            _logit(c.prob_miss),
+            _logit(c.clamp_min),
+            _logit(c.clamp_max),
+            np.float32(_logit(c.occupied_threshold)),
+        )
         self.logodds = np.full((0, 0, 0), np.nan, dtype=np.float32)
         self.state = np.full((0, 0, 0), UNKNOWN, dtype=np.int8)  # kept in step with logodds
         self.lo = np.zeros(3, dtype=np.int64)  # key of logodds[0, 0, 0]
@@ -165,9 +170,14 @@ class OccupancyMap:
             raise ValueError("rotation must be a finite 3 x 3 matrix")
         origin = self._check_origin(position)
         rays = depth_to_rays(
-            np.ascontiguousarray(depth), *pixel_directions(camera), rotation, origin,
-            self.config.max_range, self.voxel_size, self.config.hit_nudge,
-        )  # fmt: skip
+            np.ascontiguousarray(depth),
+            *pixel_directions(camera),
+            rotation,
+            origin,
+            self.config.max_range,
+            self.voxel_size,
+            self.config.hit_nudge,
+        )
         if rays[-1]:
             raise ValueError(f"depth image has {rays[-1]} negative values; expected metres >= 0")
         return self._insert(origin, *rays)

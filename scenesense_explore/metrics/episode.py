@@ -36,10 +36,18 @@ class EpisodeRecorder:
         self.collisions = int(info["collisions"])
         self.collision_time_s = float(info["collision_time_s"])
 
-    def plan(self, time_s: float, compute_s: float, charged_s: float, status: str,
-             reason: str) -> None:  # fmt: skip
-        self.plans.append({"time_s": time_s, "compute_s": compute_s, "charged_s": charged_s,
-                           "status": status, "reason": reason})  # fmt: skip
+    def plan(
+        self, time_s: float, compute_s: float, charged_s: float, status: str, reason: str
+    ) -> None:
+        self.plans.append(
+            {
+                "time_s": time_s,
+                "compute_s": compute_s,
+                "charged_s": charged_s,
+                "status": status,
+                "reason": reason,
+            }
+        )
 
     def summary(self) -> dict:
         """The episode's figures (seconds are simulated time)."""
@@ -62,28 +70,34 @@ class EpisodeRecorder:
             out[f"distance_to_{pct}_m"] = float(distance[hit[0]]) if len(hit) else None
         pauses = _runs(np.array(self.waiting, dtype=bool))
         durations = [float(dt[a:b].sum()) for a, b in pauses]
-        out.update({
-            "pauses": len(pauses),
-            "pause_time_s": float(sum(durations)),
-            "longest_pause_s": float(max(durations, default=0.0)),
-            "stop_and_go": stop_and_go(np.array(self.speed), self.stop_fraction * self.max_speed),
-            "collisions": self.collisions,
-            "collision_time_s": self.collision_time_s,
-        })  # fmt: skip
+        out.update(
+            {
+                "pauses": len(pauses),
+                "pause_time_s": float(sum(durations)),
+                "longest_pause_s": float(max(durations, default=0.0)),
+                "stop_and_go": stop_and_go(
+                    np.array(self.speed), self.stop_fraction * self.max_speed
+                ),
+                "collisions": self.collisions,
+                "collision_time_s": self.collision_time_s,
+            }
+        )
         compute = np.array([p["compute_s"] for p in self.plans]) * 1e3
         reasons: dict[str, int] = {}
         for p in self.plans[1:]:
             reasons[p["reason"]] = reasons.get(p["reason"], 0) + 1
-        out.update({
-            "plans": len(self.plans),
-            "replans": max(0, len(self.plans) - 1),
-            "replan_reasons": reasons,
-            "plan_failures": sum(p["status"] != "ok" for p in self.plans),
-            "planning_ms_mean": float(compute.mean()) if len(compute) else None,
-            "planning_ms_median": float(np.median(compute)) if len(compute) else None,
-            "planning_ms_p90": float(np.percentile(compute, 90)) if len(compute) else None,
-            "planning_ms_max": float(compute.max()) if len(compute) else None,
-        })  # fmt: skip
+        out.update(
+            {
+                "plans": len(self.plans),
+                "replans": max(0, len(self.plans) - 1),
+                "replan_reasons": reasons,
+                "plan_failures": sum(p["status"] != "ok" for p in self.plans),
+                "planning_ms_mean": float(compute.mean()) if len(compute) else None,
+                "planning_ms_median": float(np.median(compute)) if len(compute) else None,
+                "planning_ms_p90": float(np.percentile(compute, 90)) if len(compute) else None,
+                "planning_ms_max": float(compute.max()) if len(compute) else None,
+            }
+        )
         return out
 
 

@@ -88,9 +88,13 @@ class FclCollisionChecker:
     voxels? Built from a (nx, ny, nz) obstacle grid whose voxel (0, 0, 0) has key ``key_lo``."""
 
     def __init__(
-        self, obstacles: np.ndarray, key_lo: np.ndarray, voxel_size: float,
-        radius: float, z_range: tuple[float, float],
-    ) -> None:  # fmt: skip
+        self,
+        obstacles: np.ndarray,
+        key_lo: np.ndarray,
+        voxel_size: float,
+        radius: float,
+        z_range: tuple[float, float],
+    ) -> None:
         self.radius = radius
         self.z_center = (z_range[0] + z_range[1]) / 2
         self.boxes = greedy_boxes(np.ascontiguousarray(obstacles))

@@ -72,12 +72,21 @@ def generate(cfg: DatagenConfig, out: Path, progress: bool = True) -> list[Path]
             continue
         rng = np.random.default_rng([cfg.seed, seed])
         rows, on_step = _recorder(cfg, rng)
-        episode = EpisodeConfig(seed=cfg.seed + seed, latency=LatencyModel("zero"),
-                                time_limit_s=cfg.episode_time_s, coverage_target=1.0)  # fmt: skip
+        episode = EpisodeConfig(
+            seed=cfg.seed + seed,
+            latency=LatencyModel("zero"),
+            time_limit_s=cfg.episode_time_s,
+            coverage_target=1.0,
+        )
         run_episode(seed, episode, on_step=on_step)
         tmp = path.with_suffix(".tmp.npz")
-        write_shard(tmp, np.stack(rows["local_map"]), np.stack(rows["gt"]),
-                    np.stack(rows["points"]), pose=np.stack(rows["pose"]))  # fmt: skip
+        write_shard(
+            tmp,
+            np.stack(rows["local_map"]),
+            np.stack(rows["gt"]),
+            np.stack(rows["points"]),
+            pose=np.stack(rows["pose"]),
+        )
         tmp.replace(path)
         written.append(path)
     index = {"config": cfg.__dict__, "shards": [p.name for p in written]}

@@ -84,9 +84,13 @@ def run_episode(
     cfg = config or EpisodeConfig()
     seeded = seed_ompl(cfg.seed)
     env = SceneSenseExploreEnv(
-        house=house, observations=("pose",), camera=cfg.camera, render_mode="rgb_array",
-        coverage_target=cfg.coverage_target, time_limit_s=cfg.time_limit_s,
-    )  # fmt: skip
+        house=house,
+        observations=("pose",),
+        camera=cfg.camera,
+        render_mode="rgb_array",
+        coverage_target=cfg.coverage_target,
+        time_limit_s=cfg.time_limit_s,
+    )
     _, info = env.reset(seed=cfg.seed)
     robot = env.robot_config
     explorer = FrontierExplorer(cfg.explorer)
@@ -130,8 +134,9 @@ def run_episode(
         if facing is not None:
             err = heading_error(pose, facing)
             if abs(err) > np.radians(cfg.face_tolerance_deg):
-                done = advance(0.0, float(np.clip(2.5 * err, -1, 1)) * robot.max_turn_rate,
-                               waiting=False)  # fmt: skip
+                done = advance(
+                    0.0, float(np.clip(2.5 * err, -1, 1)) * robot.max_turn_rate, waiting=False
+                )
                 continue
             facing = None
             if explorer.frontier_still_open(frontier, env.map):
@@ -186,22 +191,25 @@ def run_episode(
             elif not explorer.frontier_still_open(frontier, env.map):
                 follower, reason = None, "goal_not_frontier"
     if end_reason is None:
-        end_reason = ("coverage target reached" if info["coverage"] >= cfg.coverage_target
-                      else "time limit")  # fmt: skip
+        end_reason = (
+            "coverage target reached" if info["coverage"] >= cfg.coverage_target else "time limit"
+        )
     if bar is not None:
         bar.close()
     metrics = rec.summary()
-    metrics.update({
-        "house": env.house.name,
-        "seed": cfg.seed,
-        "policy": cfg.explorer.policy,
-        "planner": cfg.explorer.ompl.planner,
-        "goal_rule": cfg.explorer.goal_rule,
-        "latency_model": asdict(cfg.latency),
-        "end_reason": end_reason,
-        "ompl_seeded": seeded,
-        "settings": _jsonable(asdict(cfg)),
-    })  # fmt: skip
+    metrics.update(
+        {
+            "house": env.house.name,
+            "seed": cfg.seed,
+            "policy": cfg.explorer.policy,
+            "planner": cfg.explorer.ompl.planner,
+            "goal_rule": cfg.explorer.goal_rule,
+            "latency_model": asdict(cfg.latency),
+            "end_reason": end_reason,
+            "ompl_seeded": seeded,
+            "settings": _jsonable(asdict(cfg)),
+        }
+    )
     return EpisodeResult(metrics, rec, env, end_reason)
 
 
@@ -210,8 +218,12 @@ def _progress(enabled: bool, total: float, name: str):
         return None
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=f"exploring {name}", unit="sim s",
-                bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim s {postfix}")  # fmt: skip
+    return tqdm(
+        total=total,
+        desc=f"exploring {name}",
+        unit="sim s",
+        bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim s {postfix}",
+    )
 
 
 def _jsonable(value):

@@ -128,9 +128,12 @@ class FrontierExplorer:
         self.swept = self._mask(self._swept, self.grid)
         self.obstacles = obstacle_voxels(self.band, cfg.policy, self.swept)
         self.checker = FclCollisionChecker(
-            self.obstacles, self.grid.key_lo, v, cfg.check_radius,
+            self.obstacles,
+            self.grid.key_lo,
+            v,
+            cfg.check_radius,
             (cfg.floor_clearance, cfg.robot_height),
-        )  # fmt: skip
+        )
         self._version = version
         return self.checker
 
@@ -172,16 +175,24 @@ class FrontierExplorer:
             path = np.stack([np.asarray(pose[:2], float), escape])
             return self._done(Plan("escape", path, frontiers=frontiers), t0)
         scored = score_frontiers(
-            frontiers, self.grid, self.nav_grid(), np.asarray(pose[:2]), cfg.sensor_range,
-            cfg.length_scale, checker.is_free,
-        )  # fmt: skip
+            frontiers,
+            self.grid,
+            self.nav_grid(),
+            np.asarray(pose[:2]),
+            cfg.sensor_range,
+            cfg.length_scale,
+            checker.is_free,
+        )
         if cfg.goal_rule == "nearest":
             scored.sort(key=lambda f: f.cost)
         for frontier in scored[: cfg.goals_to_try]:
             path = plan_path(
-                checker.is_free, np.asarray(pose[:2]), frontier.viewpoint,
-                self.grid.bounds_xy, cfg.ompl,
-            )  # fmt: skip
+                checker.is_free,
+                np.asarray(pose[:2]),
+                frontier.viewpoint,
+                self.grid.bounds_xy,
+                cfg.ompl,
+            )
             if path is not None and checker.path_free(path):
                 return self._done(Plan("ok", path, frontier, frontiers), t0)
         status = "no_path" if scored else "no_reachable_frontier"

@@ -37,12 +37,24 @@ def write_episode(result, out: Path) -> list[Path]:
         ax.axhline(level, color="grey", lw=0.5, ls=":")
     waiting = np.array(result.recorder.waiting)
     if waiting.any():
-        ax.fill_between(traj[:, 0], 0, 100, where=waiting, color="tab:red", alpha=0.25,
-                        step="pre", label="paused (waiting for a plan)")  # fmt: skip
+        ax.fill_between(
+            traj[:, 0],
+            0,
+            100,
+            where=waiting,
+            color="tab:red",
+            alpha=0.25,
+            step="pre",
+            label="paused (waiting for a plan)",
+        )
         ax.legend(loc="lower right", fontsize=8)
     m = result.metrics
-    ax.set(xlabel="simulated time (s)", ylabel="coverage (%)", ylim=(0, 100),
-           title=f"{m['house']}, {m['policy']}: {m['coverage_final']:.1%}")  # fmt: skip
+    ax.set(
+        xlabel="simulated time (s)",
+        ylabel="coverage (%)",
+        ylim=(0, 100),
+        title=f"{m['house']}, {m['policy']}: {m['coverage_final']:.1%}",
+    )
     fig.tight_layout()
     coverage_path = out / "coverage.png"
     fig.savefig(coverage_path)

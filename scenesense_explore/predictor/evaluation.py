@@ -97,9 +97,15 @@ def evaluate_predictor(
     for start in tqdm(range(0, n, batch_size), disable=not progress, desc="predict-eval"):
         stop = min(start + batch_size, n)
         result = predictor.predict(
-            data.local_map[start:stop], rgbd=None if clouds is None else clouds[start:stop], k=k,
-            steps=steps, guidance=guidance, sampler=sampler, seed=seed + start, inpaint=inpaint,
-        )  # fmt: skip
+            data.local_map[start:stop],
+            rgbd=None if clouds is None else clouds[start:stop],
+            k=k,
+            steps=steps,
+            guidance=guidance,
+            sampler=sampler,
+            seed=seed + start,
+            inpaint=inpaint,
+        )
         predicted[start:stop] = result.vote >= threshold
     seconds = (time.perf_counter() - t0) / n
     running = data.local_map == 1

@@ -191,9 +191,15 @@ class Predictor:
         if clouds is not None and guidance > 0 and any(c is not None and len(c) for c in clouds):
             tokens = self._encode(clouds, seed, generator).repeat_interleave(k, dim=0)
         x = sample_occupancy(
-            self.model, observed, sampler=sampler, steps=steps, generator=generator,
-            tokens=tokens, guidance=guidance, inpaint=inpaint,
-        )  # fmt: skip
+            self.model,
+            observed,
+            sampler=sampler,
+            steps=steps,
+            generator=generator,
+            tokens=tokens,
+            guidance=guidance,
+            inpaint=inpaint,
+        )
         samples = from_model_layout((x > 0).cpu().numpy()).reshape(len(maps), k, *GRID_SHAPE)
         vote = samples.mean(axis=1, dtype=np.float32)
         if single:

@@ -40,8 +40,15 @@ def save_eval_plot(result: dict[str, Any], path: Path) -> Path:
     return path
 
 
-def run_ablation(predictor, data_dir: Path, out: Path, house: str | None = None,
-                 max_samples: int = 48, seed: int = 0, unconditional=None) -> str:  # fmt: skip
+def run_ablation(
+    predictor,
+    data_dir: Path,
+    out: Path,
+    house: str | None = None,
+    max_samples: int = 48,
+    seed: int = 0,
+    unconditional=None,
+) -> str:
     """The paper's ablations on one test house: denoising steps, guidance scale, conditioning
     on and off, inpainting on and off. Writes ``ablation.csv``, ``ablation.json`` and
     ``ablation.png``; returns a table.
@@ -61,8 +68,14 @@ def run_ablation(predictor, data_dir: Path, out: Path, house: str | None = None,
 
     def score(group: str, value: Any, model=predictor, **kw) -> None:
         r = evaluate_predictor(model, data, seed=seed, with_fid=False, progress=False, **kw)
-        rows.append({"ablation": group, "setting": str(value), **{s: r["model"][s] for s in SCORES},
-                     "seconds_per_map": r["seconds_per_map"]})  # fmt: skip
+        rows.append(
+            {
+                "ablation": group,
+                "setting": str(value),
+                **{s: r["model"][s] for s in SCORES},
+                "seconds_per_map": r["seconds_per_map"],
+            }
+        )
 
     default_steps = predictor.sampling_settings()[1]
     for steps in sorted({2, 4, default_steps, 10, 20}):
@@ -83,12 +96,16 @@ def run_ablation(predictor, data_dir: Path, out: Path, house: str | None = None,
         writer.writerows(rows)
     note = None
     if not predictor.conditional:
-        note = ("the model is unconditional (inpainting only), so the guidance and "
-                "conditioning ablations do not apply to it")  # fmt: skip
+        note = (
+            "the model is unconditional (inpainting only), so the guidance and "
+            "conditioning ablations do not apply to it"
+        )
     elif unconditional is not None:
-        note = (f"'uncond net' is a separately trained unconditional model "
-                f"({unconditional.config.name}, {unconditional.metadata.get('steps', '?')} "
-                f"training steps)")  # fmt: skip
+        note = (
+            f"'uncond net' is a separately trained unconditional model "
+            f"({unconditional.config.name}, {unconditional.metadata.get('steps', '?')} "
+            f"training steps)"
+        )
     summary = {"house": shard.name, "frames": len(data.gt), "rows": rows, "note": note}
     (out / "ablation.json").write_text(json.dumps(summary, indent=2))
     groups = sorted({r["ablation"] for r in rows})
@@ -96,16 +113,22 @@ def run_ablation(predictor, data_dir: Path, out: Path, house: str | None = None,
     for ax, g in zip(axes[0], groups, strict=True):
         sub = [r for r in rows if r["ablation"] == g]
         ax.plot([r["setting"] for r in sub], [r["f1"] for r in sub], "o-", label="f1")
-        ax.plot([r["setting"] for r in sub], [r["f1_unobserved"] for r in sub], "s-",
-                label="f1 unobserved")  # fmt: skip
+        ax.plot(
+            [r["setting"] for r in sub],
+            [r["f1_unobserved"] for r in sub],
+            "s-",
+            label="f1 unobserved",
+        )
         ax.set(title=g, xlabel=g, ylim=(0, 1))
         ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "ablation.png")
     plt.close(fig)
     head = f"{'ablation':12s} {'setting':8s} " + " ".join(f"{s:>14s}" for s in SCORES)
-    lines = [head] + [f"{r['ablation']:12s} {r['setting']:8s} "
-                      + " ".join(f"{r[s]:14.4f}" for s in SCORES) for r in rows]  # fmt: skip
+    lines = [head] + [
+        f"{r['ablation']:12s} {r['setting']:8s} " + " ".join(f"{r[s]:14.4f}" for s in SCORES)
+        for r in rows
+    ]
     if note:
         lines.append(f"note: {note}")
     return "\n".join(lines)

@@ -41,9 +41,13 @@ def make_scheduler(schedule: NoiseScheduleConfig, sampler: str) -> SchedulerMixi
     if sampler == "dpmsolver++":
         # Clamping the x0 estimate to [-1, 1] keeps few-step solves inside the data range.
         return _ClampedDPMSolver(
-            **kwargs, algorithm_type="dpmsolver++", solver_order=2, thresholding=True,
-            sample_max_value=1.0, timestep_spacing="trailing",
-        )  # fmt: skip
+            **kwargs,
+            algorithm_type="dpmsolver++",
+            solver_order=2,
+            thresholding=True,
+            sample_max_value=1.0,
+            timestep_spacing="trailing",
+        )
     raise ValueError(f"unknown sampler {sampler!r}; choose from {SAMPLERS}")
 
 

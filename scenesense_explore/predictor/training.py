@@ -66,9 +66,12 @@ def diffusion_loss(
     """MSE between true and predicted noise at uniformly drawn timesteps (the DDPM objective)."""
     noise = torch.randn(x0.shape, generator=generator, device=x0.device)
     t = torch.randint(
-        0, noise_scheduler.config.num_train_timesteps, (len(x0),), generator=generator,
+        0,
+        noise_scheduler.config.num_train_timesteps,
+        (len(x0),),
+        generator=generator,
         device=x0.device,
-    )  # fmt: skip
+    )
     return F.mse_loss(model(noise_scheduler.add_noise(x0, noise, t), t, tokens), noise)
 
 
@@ -145,8 +148,15 @@ def train(
     out_dir.mkdir(parents=True, exist_ok=True)
     log = _CsvLog(out_dir / LOG_FILE, start)
 
-    hyper = dict(steps=steps, batch_size=batch_size, lr=lr, warmup=warmup, seed=seed,
-                 weight_decay=weight_decay, max_grad_norm=max_grad_norm)  # fmt: skip
+    hyper = dict(
+        steps=steps,
+        batch_size=batch_size,
+        lr=lr,
+        warmup=warmup,
+        seed=seed,
+        weight_decay=weight_decay,
+        max_grad_norm=max_grad_norm,
+    )
     losses: list[float] = []
     window: list[float] = []
     bar = tqdm(total=steps, initial=start, disable=not progress, desc=f"train {config.name}")
@@ -169,8 +179,14 @@ def train(
             bar.update(1)
             if step % log_every == 0 or step == steps:
                 now = elapsed + time.perf_counter() - t0
-                log.writerow([step, f"{np.mean(window):.6f}", f"{lr_schedule.get_last_lr()[0]:.3e}",
-                              f"{now:.1f}"])  # fmt: skip
+                log.writerow(
+                    [
+                        step,
+                        f"{np.mean(window):.6f}",
+                        f"{lr_schedule.get_last_lr()[0]:.3e}",
+                        f"{now:.1f}",
+                    ]
+                )
                 bar.set_postfix(loss=f"{np.mean(window):.4f}")
                 window = []
             if step % checkpoint_every == 0 or step == steps:
@@ -181,8 +197,15 @@ def train(
         bar.close()
         log.close()
     wall = elapsed + time.perf_counter() - t0
-    final = dict(hyper, preset=config.name, device=str(dev), train_samples=len(data),
-                 data_dir=str(data_dir), wall_s=round(wall, 1), **(metadata or {}))  # fmt: skip
+    final = dict(
+        hyper,
+        preset=config.name,
+        device=str(dev),
+        train_samples=len(data),
+        data_dir=str(data_dir),
+        wall_s=round(wall, 1),
+        **(metadata or {}),
+    )
     if losses:
         final["final_loss"] = float(np.mean(losses[-min(len(losses), log_every) :]))
     model_dir = save_checkpoint(out_dir / "model", model.eval(), config, final)

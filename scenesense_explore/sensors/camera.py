@@ -54,9 +54,11 @@ def _shade(t_hit, prim, rays, inv_norm, faces, planar, below, max_range):  # pra
                 if tq >= t:
                     break
                 px, py = ox + tq * dx, oy + tq * dy
-                if (planar[q, 1] * px + planar[q, 2] * py + planar[q, 3] >= 0
-                        and planar[q, 4] * px + planar[q, 5] * py + planar[q, 6] >= 0
-                        and planar[q, 7] * px + planar[q, 8] * py + planar[q, 9] >= 0):  # fmt: skip
+                if (
+                    planar[q, 1] * px + planar[q, 2] * py + planar[q, 3] >= 0
+                    and planar[q, 4] * px + planar[q, 5] * py + planar[q, 6] >= 0
+                    and planar[q, 7] * px + planar[q, 8] * py + planar[q, 9] >= 0
+                ):
                     t, f = tq, first_planar + q
                     break
                 q += step
@@ -233,9 +235,14 @@ class RGBDCamera:
         rotation = camera_rotation(yaw, math.radians(cfg.pitch_deg))
         _fill_rays(self._rays, self._dirs, rotation, position)
         depth, rgb = _shade(
-            *self.cast(), self._rays, self._inv_norm, self._faces, self._planar, self._below,
+            *self.cast(),
+            self._rays,
+            self._inv_norm,
+            self._faces,
+            self._planar,
+            self._below,
             np.float32(cfg.max_range),
-        )  # fmt: skip
+        )
         shape = (cfg.height, cfg.width)
         depth = depth.reshape(shape)
         if rng is not None and (cfg.depth_noise > 0 or cfg.dropout > 0):
