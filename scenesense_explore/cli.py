@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -56,18 +57,32 @@ def cmd_house(args: argparse.Namespace) -> int:
     return 0
 
 
+def _planner_overrides(args: argparse.Namespace) -> dict:
+    """The frontier explorer settings given on the command line (unset flags leave the
+    method's own)."""
+    ompl = {k: v for k, v in (("planner", args.ompl_planner), ("iterations", args.iterations))}
+    ompl = {k: v for k, v in ompl.items() if v is not None}
+    settings: dict = {"ompl": ompl} if ompl else {}
+    if args.goal_rule is not None:
+        settings["goal_rule"] = args.goal_rule
+    return settings
+
+
 def _episode_config(args: argparse.Namespace):
-    from scenesense_explore.planners import EpisodeConfig, ExplorerConfig, LatencyModel, OmplConfig
+    from scenesense_explore.runners import EpisodeConfig, LatencyModel, LoopConfig
     from scenesense_explore.sensors import CameraConfig
 
-    explorer = ExplorerConfig(
-        policy=args.planner,
-        goal_rule=args.goal_rule,
-        ompl=OmplConfig(planner=args.ompl_planner, iterations=args.iterations),
-    )
+    loop = LoopConfig(kind=args.loop)
+    if args.replan_period is not None:
+        loop = dataclasses.replace(loop, replan_period_s=args.replan_period)
+    if args.switch_margin is not None:
+        loop = dataclasses.replace(loop, switch_margin=args.switch_margin)
     return EpisodeConfig(
         seed=args.seed,
-        explorer=explorer,
+        method=args.method,
+        planner=args.planner,
+        planner_settings=_planner_overrides(args),
+        loop=loop,
         latency=LatencyModel(args.latency, args.latency_s),
         camera=CameraConfig(width=args.resolution, height=args.resolution),
         time_limit_s=args.time_limit,
@@ -81,49 +96,44 @@ def _house_spec(text: str):
 
 def cmd_explore(args: argparse.Namespace) -> int:
     """Run one exploration episode and write its metrics, trajectory and pictures."""
-    from scenesense_explore.planners import run_episode
-    from scenesense_explore.planners.report import write_episode
+    from scenesense_explore.runners import run_episode
+    from scenesense_explore.runners.report import write_episode
 
     result = run_episode(_house_spec(args.house), _episode_config(args), progress=not args.quiet)
     paths = write_episode(result, Path(args.out))
     m = result.metrics
     print(
-        f"{m['house']} {m['policy']}: coverage {m['coverage_final']:.1%} in "
+        f"{m['house']} {m['method']} ({m['loop']}): coverage {m['coverage_final']:.1%} in "
         f"{m['sim_time_s']:.0f} s ({m['end_reason']}), time to 90 %: {m['time_to_90_s']}, "
-        f"pauses {m['pauses']} ({m['pause_time_s']:.1f} s), collisions {m['collisions']}"
+        f"stops {m['stops']} ({m['stop_time_s']:.1f} s), pauses {m['pauses']} "
+        f"({m['pause_time_s']:.1f} s), collisions {m['collisions']}, "
+        f"min clearance {m['min_clearance_m']:.3f} m"
     )
     print(f"wrote {', '.join(str(p) for p in paths)}")
     return 0
+
+
+DEMO_METHODS = ("conservative", "optimistic")
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job: explore the default test house with both baselines, print a table."""
     from scenesense_explore.houses import seeds_for
     from scenesense_explore.houses.render import save_house_picture
-    from scenesense_explore.planners import run_episode
-    from scenesense_explore.planners.report import write_episode
+    from scenesense_explore.runners import run_episode
+    from scenesense_explore.runners.report import write_episode
 
     house = seeds_for("test", 1)[0]
     out = Path(args.out)
     rows = []
-    for policy in ("conservative", "optimistic"):
+    for method in DEMO_METHODS:
         ns = build_parser().parse_args(
-            [
-                "explore",
-                "--house",
-                str(house),
-                "--planner",
-                policy,
-                "--out",
-                str(out / policy),
-                "--seed",
-                "0",
-            ]
+            ["explore", "--house", str(house), "--method", method, "--out", str(out / method)]
         )
         result = run_episode(house, _episode_config(ns), progress=True)
-        write_episode(result, out / policy)
+        write_episode(result, out / method)
         rows.append(result.metrics)
-        if policy == "conservative":
+        if method == DEMO_METHODS[0]:
             save_house_picture(result.env.house, out / "house.png")
     print(_table(rows))
     print(f"results in {out}/")
@@ -132,12 +142,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def _table(rows: list[dict]) -> str:
     cols = [
-        ("policy", "{}"),
+        ("method", "{}"),
         ("coverage_final", "{:.1%}"),
         ("time_to_90_s", "{:.1f}"),
+        ("stops", "{}"),
+        ("stop_time_s", "{:.1f}"),
         ("pauses", "{}"),
         ("pause_time_s", "{:.1f}"),
         ("collisions", "{}"),
+        ("min_clearance_m", "{:.3f}"),
         ("path_length_m", "{:.1f}"),
         ("planning_ms_median", "{:.1f}"),
     ]
@@ -150,7 +163,7 @@ def _table(rows: list[dict]) -> str:
 
 def cmd_datagen(args: argparse.Namespace) -> int:
     """Record predictor training data by exploring the houses of a split."""
-    from scenesense_explore.planners.datagen import DatagenConfig, generate
+    from scenesense_explore.runners.datagen import DatagenConfig, generate
 
     cfg = DatagenConfig(
         split=args.split,
@@ -241,6 +254,9 @@ def cmd_predict_ablation(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from scenesense_explore.planners import GOAL_RULES, PLANNERS, method_names, planner_names
+    from scenesense_explore.runners import LATENCY_KINDS, LOOPS
+
     parser = argparse.ArgumentParser(
         prog="scenesense-explore",
         description="Measure whether predicting unseen 3D occupancy makes exploration "
@@ -267,23 +283,37 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("explore", help="run one exploration episode and write its metrics")
     p.add_argument("--house", default="9", help="procedural seed or mesh path (default 9, test)")
     p.add_argument(
-        "--planner",
-        choices=["conservative", "optimistic"],
+        "--method",
+        choices=method_names(),
         default="conservative",
-        help="how unknown space counts for collision checking",
+        help="a named preset: a planner plugin plus its settings",
+    )
+    p.add_argument(
+        "--planner",
+        choices=planner_names(),
+        default=None,
+        help="the planner plugin (default: the method's)",
     )
     p.add_argument("--seed", type=int, default=0, help="episode seed")
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--goal-rule", choices=["utility", "nearest"], default="utility")
+    p.add_argument("--goal-rule", choices=GOAL_RULES, default=None, help="frontier goal rule")
     p.add_argument(
-        "--ompl-planner",
-        default="RRTConnect",
-        help="RRTConnect, RRTstar, InformedRRTstar, BITstar, PRMstar, FMT, AORRTC",
+        "--ompl-planner", choices=sorted(PLANNERS), default=None, help="the OMPL algorithm"
     )
-    p.add_argument("--iterations", type=int, default=4000, help="OMPL iteration budget")
+    p.add_argument("--iterations", type=int, default=None, help="OMPL iteration budget")
+    p.add_argument("--loop", choices=LOOPS, default=LOOPS[0], help="the exploration loop")
+    p.add_argument(
+        "--replan-period", type=float, default=None, help="receding horizon: s between cycles"
+    )
+    p.add_argument(
+        "--switch-margin",
+        type=float,
+        default=None,
+        help="receding horizon: how much better a new goal must be to switch",
+    )
     p.add_argument(
         "--latency",
-        choices=["measured", "zero", "fixed"],
+        choices=LATENCY_KINDS,
         default="measured",
         help="how planning compute is charged to simulated time",
     )

@@ -3,8 +3,8 @@ import json
 import numpy as np
 
 from scenesense_explore.houses import generate_house
-from scenesense_explore.planners.datagen import DatagenConfig, generate
 from scenesense_explore.predictor.data import load_shards
+from scenesense_explore.runners.datagen import DatagenConfig, generate
 
 
 def test_ground_truth_crop_is_an_exact_window():

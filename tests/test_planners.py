@@ -1,7 +1,4 @@
 import itertools
-import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -9,17 +6,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from scenesense_explore.mapping import FREE, OCCUPIED, UNKNOWN
-from scenesense_explore.metrics import EpisodeRecorder
-from scenesense_explore.planners import (
-    PLANNERS,
-    EpisodeConfig,
-    ExplorerConfig,
-    FclCollisionChecker,
-    LatencyModel,
-    OmplConfig,
-    plan_path,
-    run_episode,
-)
+from scenesense_explore.planners import PLANNERS, FclCollisionChecker, OmplConfig, plan_path
 from scenesense_explore.planners.collision import BandGrid, obstacle_voxels
 from scenesense_explore.planners.frontiers import cluster_frontiers, frontier_mask
 
@@ -148,116 +135,3 @@ def test_unknown_planner_name_is_rejected():
     with pytest.raises(ValueError, match="unknown planner"):
         OmplConfig(planner="Dijkstra")
     assert {"RRTConnect", "RRTstar", "InformedRRTstar", "BITstar", "PRMstar"} <= set(PLANNERS)
-
-
-def test_metrics_of_a_scripted_trajectory_are_exact():
-    rec = EpisodeRecorder(max_speed=1.0)
-    speeds = [0.0, 0.5, 0.5, 0.05, 0.0, 0.5, 0.5, 0.5, 0.0, 0.0]
-    waiting = [False, False, False, True, True, False, False, False, True, True]
-    coverage = [0.1, 0.3, 0.5, 0.5, 0.5, 0.7, 0.85, 0.9, 0.9, 0.9]
-    for i in range(10):
-        info = {
-            "sim_time_s": 0.1 * i,
-            "coverage": coverage[i],
-            "floor_area_m2": 10 * coverage[i],
-            "pose": (0.05 * i, 0.0, 0.0),
-            "collisions": i // 5,
-            "collision_time_s": 0.02 * i,
-        }
-        rec.step(info, speeds[i], waiting[i])
-    rec.plan(0.0, 0.010, 0.010, "ok", "start")
-    rec.plan(0.3, 0.030, 0.030, "no_path", "path_invalid")
-    m = rec.summary()
-    assert m["time_to_50_s"] == pytest.approx(0.2) and m["time_to_80_s"] == pytest.approx(0.6)
-    assert m["time_to_90_s"] == pytest.approx(0.7)
-    assert m["distance_to_90_m"] == pytest.approx(0.35)
-    assert m["path_length_m"] == pytest.approx(0.45)
-    assert m["pauses"] == 2 and m["pause_time_s"] == pytest.approx(0.4)
-    assert m["longest_pause_s"] == pytest.approx(0.2)
-    assert m["stop_and_go"] == 2
-    assert m["collisions"] == 1 and m["collision_time_s"] == pytest.approx(0.18)
-    assert m["replans"] == 1 and m["replan_reasons"] == {"path_invalid": 1}
-    assert m["plan_failures"] == 1 and m["planning_ms_median"] == pytest.approx(20.0)
-
-
-def test_latency_models():
-    assert LatencyModel("zero").charge(0.3) == 0.0
-    assert LatencyModel("measured").charge(0.3) == 0.3
-    assert LatencyModel("fixed", 0.5).charge(0.3) == 0.5
-    with pytest.raises(ValueError):
-        LatencyModel("random")
-
-
-def test_episode_ends_with_a_reason_in_a_closed_room(tmp_path):
-    from scenesense_explore.houses import Box, boxes_to_mesh, export_mesh
-
-    room = [
-        Box((-2, -2, -0.1), (2, 2, 0.0)),
-        Box((-2, -2, 2.5), (2, 2, 2.6)),
-        Box((-2, -2, 0), (-1.8, 2, 2.5)),
-        Box((1.8, -2, 0), (2, 2, 2.5)),
-        Box((-1.8, -2, 0), (1.8, -1.8, 2.5)),
-        Box((-1.8, 1.8, 0), (1.8, 2, 2.5)),
-    ]
-    path = export_mesh(boxes_to_mesh(room), tmp_path / "room.ply")
-    cfg = EpisodeConfig(latency=LatencyModel("zero"), time_limit_s=60, coverage_target=1.0)
-    result = run_episode(str(path), cfg)
-    assert result.end_reason == "frontiers exhausted"
-    assert result.metrics["coverage_final"] > 0.9 and result.metrics["collisions"] == 0
-
-
-def run_cli(tmp_path, name):
-    out = tmp_path / name
-    cmd = [
-        sys.executable,
-        "-m",
-        "scenesense_explore.cli",
-        "explore",
-        "--house",
-        "9",
-        "--seed",
-        "3",
-        "--latency",
-        "fixed",
-        "--latency-s",
-        "0.05",
-        "--time-limit",
-        "25",
-        "--out",
-        str(out),
-        "--quiet",
-    ]
-    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
-    return json.loads((out / "metrics.json").read_text()), out
-
-
-def test_same_seed_gives_the_same_metrics_json(tmp_path):
-    a, out = run_cli(tmp_path, "a")
-    b, _ = run_cli(tmp_path, "b")
-    assert (tmp_path / "a" / "metrics.json").read_bytes() == (
-        tmp_path / "b" / "metrics.json"
-    ).read_bytes()
-    assert a["path_length_m"] > 1.0
-    for key in (
-        "coverage_final",
-        "time_to_90_s",
-        "pauses",
-        "pause_time_s",
-        "collisions",
-        "path_length_m",
-        "latency_model",
-    ):
-        assert key in a
-    assert "planning_ms_median" in json.loads((out / "timing.json").read_text())
-    for name in ("trajectory.csv", "coverage.png", "run.png"):
-        assert (out / name).stat().st_size > 0
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("policy", ["conservative", "optimistic"])
-def test_baselines_explore_a_test_house(policy):
-    cfg = EpisodeConfig(explorer=ExplorerConfig(policy=policy), latency=LatencyModel("zero"))
-    m = run_episode(9, cfg).metrics
-    assert m["coverage_final"] >= 0.9 and m["time_to_90_s"] is not None
-    if policy == "conservative":
-        assert m["collisions"] == 0

@@ -1,12 +1,29 @@
-"""Metrics: coverage, pauses, collisions and prediction quality, shared by every method."""
+"""Metrics: coverage, pauses, stops, clearance, collisions, prediction quality and bootstrap
+confidence intervals, shared by every method."""
 
+from scenesense_explore.metrics.clearance import body_clearance
 from scenesense_explore.metrics.coverage import CoverageTracker, observable_mask
-from scenesense_explore.metrics.episode import COVERAGE_LEVELS, EpisodeRecorder, stop_and_go
+from scenesense_explore.metrics.episode import (
+    COVERAGE_LEVELS,
+    EpisodeRecorder,
+    stop_and_go,
+    stop_durations,
+)
+from scenesense_explore.metrics.stats import (
+    bootstrap_mean_ci,
+    paired_difference_ci,
+    paired_ratio_ci,
+)
 
 __all__ = [
     "COVERAGE_LEVELS",
     "CoverageTracker",
     "EpisodeRecorder",
+    "body_clearance",
+    "bootstrap_mean_ci",
     "observable_mask",
+    "paired_difference_ci",
+    "paired_ratio_ci",
     "stop_and_go",
+    "stop_durations",
 ]

@@ -1,11 +1,13 @@
-"""Episode metrics shared by every method: coverage over time and distance, pauses,
-stop-and-go events, collisions, path length, replans and planning time."""
+"""Episode metrics shared by every method: coverage over time and distance, pauses, stops,
+stop-and-go events, obstacle clearance, collisions, path length, replans and planning time."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from scenesense_explore.metrics.clearance import body_clearance
 
 COVERAGE_LEVELS = (0.5, 0.8, 0.9)
 
@@ -25,20 +27,51 @@ class EpisodeRecorder:
     collisions: int = 0
     collision_time_s: float = 0.0
     plans: list[dict] = field(default_factory=list)
+    min_stop_s: float = 0.3  # shorter slow-downs are not stops (SceneSense-style pauses)
+    spinning: list[bool] = field(default_factory=list)  # the initial spin-in-place at the start
+    _obstacles: tuple[np.ndarray, np.ndarray, float, float] | None = field(
+        default=None, init=False, repr=False, compare=False
+    )
 
-    def step(self, info: dict, speed: float, waiting: bool) -> None:
+    def step(self, info: dict, speed: float, waiting: bool, spinning: bool = False) -> None:
+        """Record one control step; ``speed`` is the linear speed in m/s and ``spinning`` marks
+        the initial spin-in-place, which is never counted as a stop."""
         self.time_s.append(float(info["sim_time_s"]))
         self.coverage.append(float(info["coverage"]))
         self.floor_area_m2.append(float(info["floor_area_m2"]))
         self.speed.append(float(speed))
         self.positions.append(tuple(float(v) for v in info["pose"]))
         self.waiting.append(bool(waiting))
+        self.spinning.append(bool(spinning))
         self.collisions = int(info["collisions"])
         self.collision_time_s = float(info["collision_time_s"])
 
-    def plan(
-        self, time_s: float, compute_s: float, charged_s: float, status: str, reason: str
+    def set_obstacles(
+        self, box_lo: np.ndarray, box_hi: np.ndarray, radius: float, margin: float
     ) -> None:
+        """Give the true obstacles so that ``summary()`` reports clearance.
+
+        ``box_lo``/``box_hi`` are (N, 2) planar x/y min/max corners in metres of the obstacles
+        overlapping the robot's height, ``radius`` the body radius and ``margin`` the safety
+        margin, both in metres.
+        """
+        lo = np.asarray(box_lo, dtype=float).reshape(-1, 2)
+        hi = np.asarray(box_hi, dtype=float).reshape(-1, 2)
+        if lo.shape != hi.shape:
+            raise ValueError(f"box_lo {lo.shape} and box_hi {hi.shape} must have the same shape")
+        self._obstacles = (lo, hi, float(radius), float(margin))
+
+    def plan(
+        self,
+        time_s: float,
+        compute_s: float,
+        charged_s: float,
+        status: str,
+        reason: str,
+        adopted: bool = True,
+    ) -> None:
+        """One planning cycle: when it was requested, what it cost, why it ran, and whether
+        the robot switched to its plan."""
         self.plans.append(
             {
                 "time_s": time_s,
@@ -46,8 +79,25 @@ class EpisodeRecorder:
                 "charged_s": charged_s,
                 "status": status,
                 "reason": reason,
+                "adopted": bool(adopted and status in ("ok", "escape")),
             }
         )
+
+    def stopped(self) -> np.ndarray:
+        """Per row: inside a stop (for pictures)."""
+        t = np.array(self.time_s)
+        dt = np.diff(t, prepend=t[0]) if len(t) else t
+        runs, _ = stop_runs(
+            np.array(self.speed),
+            dt,
+            self.stop_fraction * self.max_speed,
+            self.min_stop_s,
+            np.array(self.spinning, dtype=bool),
+        )
+        mask = np.zeros(len(t), dtype=bool)
+        for a, b in runs:
+            mask[a:b] = True
+        return mask
 
     def summary(self) -> dict:
         """The episode's figures (seconds are simulated time)."""
@@ -75,6 +125,16 @@ class EpisodeRecorder:
                 "pauses": len(pauses),
                 "pause_time_s": float(sum(durations)),
                 "longest_pause_s": float(max(durations, default=0.0)),
+                **_stop_figures(
+                    stop_durations(
+                        np.array(self.speed),
+                        dt,
+                        self.stop_fraction * self.max_speed,
+                        self.min_stop_s,
+                        np.array(self.spinning, dtype=bool),
+                    )
+                ),
+                **self._clearance(xy, dt),
                 "stop_and_go": stop_and_go(
                     np.array(self.speed), self.stop_fraction * self.max_speed
                 ),
@@ -83,13 +143,15 @@ class EpisodeRecorder:
             }
         )
         compute = np.array([p["compute_s"] for p in self.plans]) * 1e3
+        adopted = [p for p in self.plans if p["adopted"]]
         reasons: dict[str, int] = {}
-        for p in self.plans[1:]:
+        for p in adopted[1:]:
             reasons[p["reason"]] = reasons.get(p["reason"], 0) + 1
         out.update(
             {
                 "plans": len(self.plans),
-                "replans": max(0, len(self.plans) - 1),
+                "plans_adopted": len(adopted),
+                "replans": max(0, len(adopted) - 1),
                 "replan_reasons": reasons,
                 "plan_failures": sum(p["status"] != "ok" for p in self.plans),
                 "planning_ms_mean": float(compute.mean()) if len(compute) else None,
@@ -99,6 +161,59 @@ class EpisodeRecorder:
             }
         )
         return out
+
+    def _clearance(self, xy: np.ndarray, dt: np.ndarray) -> dict:
+        """min_clearance_m and margin_time_s; None for both when no obstacles were set."""
+        if self._obstacles is None:
+            return {"min_clearance_m": None, "margin_time_s": None}
+        lo, hi, radius, margin = self._obstacles
+        if len(lo) == 0 or len(xy) == 0:
+            return {"min_clearance_m": None, "margin_time_s": 0.0}
+        gap = body_clearance(xy, lo, hi, radius)
+        return {"min_clearance_m": float(gap.min()), "margin_time_s": float(dt[gap < margin].sum())}
+
+
+def stop_runs(
+    speed: np.ndarray,
+    dt: np.ndarray,
+    threshold: float,
+    min_stop_s: float,
+    exclude: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The stops as (K, 2) row ranges [start, end) and their durations in seconds: maximal
+    runs of rows with linear speed below ``threshold`` (m/s), not in ``exclude``, whose summed
+    ``dt`` (seconds per row) is at least ``min_stop_s`` (1e-9 s tolerance). Turning in place
+    has low linear speed, so it is a stop; excluded rows (the initial spin) never count and
+    split runs."""
+    speed = np.asarray(speed, dtype=float)
+    slow = speed < threshold
+    if exclude is not None:
+        slow &= ~np.asarray(exclude, dtype=bool)
+    dt = np.asarray(dt, dtype=float)
+    runs = np.array(_runs(slow), dtype=int).reshape(-1, 2)
+    csum = np.concatenate([[0.0], np.cumsum(dt)])
+    durations = csum[runs[:, 1]] - csum[runs[:, 0]]
+    keep = durations >= min_stop_s - 1e-9
+    return runs[keep], durations[keep]
+
+
+def stop_durations(
+    speed: np.ndarray,
+    dt: np.ndarray,
+    threshold: float,
+    min_stop_s: float,
+    exclude: np.ndarray | None = None,
+) -> np.ndarray:
+    """Durations in seconds of the stops (see ``stop_runs``)."""
+    return stop_runs(speed, dt, threshold, min_stop_s, exclude)[1]
+
+
+def _stop_figures(durations: np.ndarray) -> dict:
+    return {
+        "stops": len(durations),
+        "stop_time_s": float(durations.sum()),
+        "longest_stop_s": float(durations.max(initial=0.0)),
+    }
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:

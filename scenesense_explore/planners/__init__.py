@@ -1,35 +1,52 @@
-"""Planners: frontiers, OMPL path planning, fcl collision checking and the episode runner."""
+"""Planner plugins: the ``Planner`` interface, the frontier explorer (frontiers, OMPL path
+planning, fcl collision checking), the path follower, and the registry of plugins and
+methods. Nothing here imports the env, MuJoCo or torch."""
 
 from scenesense_explore.planners.collision import POLICIES, FclCollisionChecker
-from scenesense_explore.planners.episode import (
-    LATENCY_KINDS,
-    EpisodeConfig,
-    EpisodeResult,
-    LatencyModel,
-    run_episode,
-)
-from scenesense_explore.planners.explorer import GOAL_RULES, ExplorerConfig, FrontierExplorer, Plan
-from scenesense_explore.planners.follower import FollowerConfig, PathFollower
+from scenesense_explore.planners.explorer import GOAL_RULES, ExplorerConfig, FrontierExplorer
+from scenesense_explore.planners.follower import FollowerConfig, PathFollower, heading_error
 from scenesense_explore.planners.frontiers import Frontier
+from scenesense_explore.planners.interface import PLAN_STATUSES, Candidate, Plan, Planner
 from scenesense_explore.planners.ompl_planner import PLANNERS, OmplConfig, plan_path, seed_ompl
+from scenesense_explore.planners.registry import (
+    ENTRY_POINT_GROUP,
+    METHODS,
+    Method,
+    make_method,
+    make_planner,
+    method_names,
+    planner_names,
+    register_method,
+    register_planner,
+    resolve_method,
+)
 
 __all__ = [
+    "ENTRY_POINT_GROUP",
     "GOAL_RULES",
-    "LATENCY_KINDS",
+    "METHODS",
     "PLANNERS",
+    "PLAN_STATUSES",
     "POLICIES",
-    "EpisodeConfig",
-    "EpisodeResult",
+    "Candidate",
     "ExplorerConfig",
     "FclCollisionChecker",
     "FollowerConfig",
     "Frontier",
     "FrontierExplorer",
-    "LatencyModel",
+    "Method",
     "OmplConfig",
     "PathFollower",
     "Plan",
+    "Planner",
+    "heading_error",
+    "make_method",
+    "make_planner",
+    "method_names",
     "plan_path",
-    "run_episode",
+    "planner_names",
+    "register_method",
+    "register_planner",
+    "resolve_method",
     "seed_ompl",
 ]

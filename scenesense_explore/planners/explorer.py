@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -22,6 +25,7 @@ from scenesense_explore.planners.frontiers import (
     frontier_mask,
     score_frontiers,
 )
+from scenesense_explore.planners.interface import Candidate, Plan
 from scenesense_explore.planners.ompl_planner import OmplConfig, plan_path
 
 GOAL_RULES = ("utility", "nearest")
@@ -31,9 +35,10 @@ GOAL_RULES = ("utility", "nearest")
 class ExplorerConfig:
     """How the explorer sees space and picks goals. Metres unless noted.
 
-    Goal selection ``utility`` maximises gain * exp(-path cost / ``length_scale``) (gain in m³
-    of unknown space visible from the frontier's viewpoint); ``nearest`` takes the frontier
-    with the shortest grid path.
+    Goal selection ``utility`` maximises gain * exp(-(path cost + turn cost) / ``length_scale``)
+    (gain in m³ of unknown space visible from the frontier's viewpoint; turn cost
+    ``turn_cost`` metres per radian from the robot's heading to the viewpoint's bearing);
+    ``nearest`` takes the frontier with the shortest grid path.
     """
 
     policy: str = "conservative"
@@ -45,8 +50,10 @@ class ExplorerConfig:
     gain_height: float = 2.3  # unknown volume counts up to this height
     sensor_range: float = 4.0
     length_scale: float = 6.0
+    turn_cost: float = 0.5  # metres of path per radian of turning (cruise speed / turn rate)
     min_frontier_cells: int = 5
     goals_to_try: int = 4
+    look_radius: float = 0.3  # a goal this close is looked at by turning in place
     ompl: OmplConfig = field(default_factory=OmplConfig)
 
     def __post_init__(self) -> None:
@@ -58,17 +65,6 @@ class ExplorerConfig:
     @property
     def check_radius(self) -> float:
         return self.robot_radius + self.safety_margin
-
-
-@dataclass
-class Plan:
-    """The outcome of one planning cycle."""
-
-    status: str  # ok, escape, no_frontiers, no_reachable_frontier, no_path, start_in_collision
-    path: np.ndarray | None = None
-    frontier: Frontier | None = None
-    frontiers: list[Frontier] = field(default_factory=list)
-    compute_s: float = 0.0
 
 
 class FrontierExplorer:
@@ -137,12 +133,41 @@ class FrontierExplorer:
         self._version = version
         return self.checker
 
-    def path_still_valid(self, occ_map: OccupancyMap, path: np.ndarray) -> bool:
-        checker = self.update_checker(occ_map)
-        return checker.path_free(path)
+    @classmethod
+    def from_settings(cls, **settings: Any) -> FrontierExplorer:
+        """The explorer from plain settings (``ExplorerConfig`` fields; ``ompl`` may be a
+        mapping of ``OmplConfig`` fields), as a method preset or a sweep config gives them."""
+        names = {f.name for f in dataclasses.fields(ExplorerConfig)}
+        unknown = set(settings) - names
+        if unknown:
+            raise ValueError(
+                f"unknown frontier explorer settings {sorted(unknown)}; valid: {sorted(names)}"
+            )
+        ompl = settings.get("ompl")
+        if isinstance(ompl, Mapping):
+            settings = {**settings, "ompl": OmplConfig(**ompl)}
+        return cls(ExplorerConfig(**settings))
+
+    def still_valid(self, occ_map: OccupancyMap, pose: np.ndarray, plan: Plan) -> bool:
+        """The rest of the plan's path (``plan.path``, from the robot) is collision-free in
+        today's map."""
+        if plan.path is None or len(plan.path) < 2:
+            return True
+        return self.update_checker(occ_map).path_free(plan.path)
+
+    def goal_still_open(self, occ_map: OccupancyMap, plan: Plan) -> bool:
+        """The plan's frontier is still (mostly) frontier: the stop-and-plan loop drops a
+        goal that has closed."""
+        return plan.detail is None or self.frontier_still_open(plan.detail, occ_map)
+
+    def arrived(self, plan: Plan, occ_map: OccupancyMap) -> None:
+        """The robot reached the goal and faced the frontier: if it is still open, the camera
+        cannot resolve it from where the robot can stand, so it is never targeted again."""
+        if plan.detail is not None and self.frontier_still_open(plan.detail, occ_map):
+            self.give_up(plan.detail)
 
     def frontier_still_open(self, frontier: Frontier, occ_map: OccupancyMap) -> bool:
-        """True while at least a fifth of the goal frontier's cells are still frontier in the
+        """True while at least a fifth of the frontier's cells are still frontier in the
         map."""
         self.update_checker(occ_map)
         mask = frontier_mask(self.band, self.swept) & ~self.ignored
@@ -156,9 +181,9 @@ class FrontierExplorer:
         clearance *= self.grid.voxel_size
         return clearance > self.config.check_radius + self.grid.voxel_size / 2
 
-    def plan(self, occ_map: OccupancyMap, pose: np.ndarray) -> Plan:
+    def plan(self, occ_map: OccupancyMap, pose: np.ndarray, prior: Any = None) -> Plan:
         """One planning cycle: frontiers, escape if inside the margin, goal choice, OMPL path,
-        path check."""
+        path check. ``prior`` (a predicted layer) is not used by this planner."""
         cfg = self.config
         t0 = time.perf_counter()
         self.record_pose(pose, occ_map.voxel_size)
@@ -166,37 +191,61 @@ class FrontierExplorer:
         frontiers = cluster_frontiers(
             self.grid, self.band, cfg.min_frontier_cells, self.swept, self.ignored
         )
+        overlays = {"frontiers": np.array([f.centroid for f in frontiers]).reshape(-1, 2)}
+        xy = np.asarray(pose[:2], float)
         if not frontiers:
-            return self._done(Plan("no_frontiers", frontiers=frontiers), t0)
-        if not checker.is_free(pose[0], pose[1]):
-            escape = self.escape_point(np.asarray(pose[:2]))
+            return self._done(Plan("no_frontiers", overlays=overlays), t0)
+        if not checker.is_free(xy[0], xy[1]):
+            escape = self.escape_point(xy)
             if escape is None:
-                return self._done(Plan("start_in_collision", frontiers=frontiers), t0)
-            path = np.stack([np.asarray(pose[:2], float), escape])
-            return self._done(Plan("escape", path, frontiers=frontiers), t0)
+                return self._done(Plan("start_in_collision", overlays=overlays), t0)
+            return self._done(Plan("escape", np.stack([xy, escape]), overlays=overlays), t0)
         scored = score_frontiers(
             frontiers,
             self.grid,
             self.nav_grid(),
-            np.asarray(pose[:2]),
+            xy,
             cfg.sensor_range,
             cfg.length_scale,
             checker.is_free,
+            float(pose[2]),
+            cfg.turn_cost,
         )
         if cfg.goal_rule == "nearest":
             scored.sort(key=lambda f: f.cost)
+        candidates = [Candidate(f.viewpoint, f.utility) for f in scored]
         for frontier in scored[: cfg.goals_to_try]:
-            path = plan_path(
-                checker.is_free,
-                np.asarray(pose[:2]),
-                frontier.viewpoint,
-                self.grid.bounds_xy,
-                cfg.ompl,
-            )
-            if path is not None and checker.path_free(path):
-                return self._done(Plan("ok", path, frontier, frontiers), t0)
+            plan = self._plan_to(frontier, xy, checker, candidates, overlays)
+            if plan is not None:
+                return self._done(plan, t0)
         status = "no_path" if scored else "no_reachable_frontier"
-        return self._done(Plan(status, frontiers=frontiers), t0)
+        return self._done(Plan(status, candidates=candidates, overlays=overlays), t0)
+
+    def _plan_to(
+        self,
+        frontier: Frontier,
+        xy: np.ndarray,
+        checker: FclCollisionChecker,
+        candidates: list[Candidate],
+        overlays: dict[str, np.ndarray],
+    ) -> Plan | None:
+        """A plan to the frontier's viewpoint: a turn in place when the robot already stands
+        there, else an OMPL path that the fcl check accepts (None if there is none)."""
+        common = dict(
+            face=frontier.centroid,
+            utility=frontier.utility,
+            candidates=candidates,
+            overlays=overlays,
+            detail=frontier,
+        )
+        if np.hypot(*(frontier.viewpoint - xy)) <= self.config.look_radius:
+            return Plan("ok", xy[None], goal=xy, look_on_arrival=True, **common)
+        path = plan_path(
+            checker.is_free, xy, frontier.viewpoint, self.grid.bounds_xy, self.config.ompl
+        )
+        if path is None or not checker.path_free(path):
+            return None
+        return Plan("ok", path, goal=frontier.viewpoint, **common)
 
     def escape_point(self, xy: np.ndarray, max_distance: float = 0.6) -> np.ndarray | None:
         """The nearest collision-free position on rings around ``xy`` (5 cm apart, 24

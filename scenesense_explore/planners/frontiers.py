@@ -148,8 +148,12 @@ def score_frontiers(
     sensor_range: float,
     length_scale: float,
     is_free=None,
+    robot_yaw: float | None = None,
+    turn_cost: float = 0.0,
 ) -> list[Frontier]:
-    """Fill viewpoint, gain, cost and utility = gain * exp(-cost / length_scale) in place.
+    """Fill viewpoint, gain, cost and utility = gain * exp(-(cost + turn) / length_scale) in
+    place, where turn is ``turn_cost`` metres per radian the robot must turn from
+    ``robot_yaw`` to face the viewpoint (a goal behind costs the time to turn round).
     ``is_free(x, y)`` (the planner's collision check) vets viewpoints. Returns the frontiers
     with a reachable viewpoint, best utility first."""
     v = grid.voxel_size
@@ -171,7 +175,11 @@ def score_frontiers(
                 f.viewpoint, f.cost = xy, float(dist[i, j])
                 seen = _visible_unknown(unknown_count, blocked, int(i), int(j), max_cells, 48)
                 f.gain = float(seen) * v**3
-                f.utility = f.gain * float(np.exp(-f.cost / length_scale))
+                turn = 0.0
+                if robot_yaw is not None and turn_cost > 0:
+                    bearing = np.arctan2(xy[1] - robot_xy[1], xy[0] - robot_xy[0])
+                    turn = turn_cost * abs((bearing - robot_yaw + np.pi) % (2 * np.pi) - np.pi)
+                f.utility = f.gain * float(np.exp(-(f.cost + turn) / length_scale))
                 scored.append(f)
                 break
     scored.sort(key=lambda f: -f.utility)

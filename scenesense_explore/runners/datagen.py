@@ -12,8 +12,8 @@ import numpy as np
 
 from scenesense_explore.houses import seeds_for
 from scenesense_explore.mapping import PAPER_CROP_SHAPE
-from scenesense_explore.planners.episode import EpisodeConfig, LatencyModel, run_episode
 from scenesense_explore.predictor.data import write_shard
+from scenesense_explore.runners.episode import EpisodeConfig, LatencyModel, run_episode
 
 
 @dataclass(frozen=True)

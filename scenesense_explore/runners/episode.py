@@ -1,33 +1,60 @@
-"""Run one exploration episode: the explorer drives the env's robot until the house is
-explored, the frontiers run out, or time is up; planning compute is charged to sim time."""
+"""Run one exploration episode: a planner plugin drives the env's robot until the house is
+explored, the planner runs out of goals, or time is up. Planning compute is charged to
+simulated time by a latency model, so a slow computer costs the robot time.
+
+Two loops share the env, the path follower, the metrics and the latency accounting, so every
+method is compared in the same loop:
+
+* ``receding_horizon`` (the default): every ``replan_period_s`` of simulated time the planner
+  plans again while the robot keeps following its current path; a plan requested at time t
+  is usable at t + its latency. The robot switches to the new plan when its path is no
+  longer valid, its goal is no longer wanted, or the new goal is worth ``1 + switch_margin``
+  times the current one. It stands still only when it has nothing valid to follow, or when
+  the planner asks it to turn in place to look at a goal.
+* ``stop_and_plan``: the loop of earlier releases, kept for one release so the change can be
+  measured: plan, wait for the computer, drive to the goal, turn to face it, plan again.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import dataclasses
+import time
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from scenesense_explore.env import SceneSenseExploreEnv
+from scenesense_explore.env.robot import RobotConfig, collision_boxes
 from scenesense_explore.houses import House
 from scenesense_explore.metrics import EpisodeRecorder
-from scenesense_explore.planners.explorer import ExplorerConfig, FrontierExplorer
-from scenesense_explore.planners.follower import FollowerConfig, PathFollower, heading_error
-from scenesense_explore.planners.ompl_planner import seed_ompl
+from scenesense_explore.planners import (
+    FollowerConfig,
+    PathFollower,
+    Plan,
+    Planner,
+    heading_error,
+    make_method,
+    resolve_method,
+    seed_ompl,
+)
 from scenesense_explore.sensors import CameraConfig
 
 LATENCY_KINDS = ("zero", "measured", "fixed")
+LOOPS = ("receding_horizon", "stop_and_plan")
+_EPS = 1e-9
 
 
 @dataclass(frozen=True)
 class LatencyModel:
-    """How planning compute time becomes simulated time during which the robot waits.
+    """How planning compute time becomes simulated time.
 
     ``measured`` (the default) charges the wall-clock time the planner took on this machine;
     ``zero`` charges nothing (an infinitely fast computer); ``fixed`` charges ``fixed_s``
-    seconds per planning call. Charged time is rounded to whole control steps, carrying the
-    remainder to the next call.
+    seconds per planning cycle. Charged time is rounded to whole control steps, carrying the
+    remainder to the next cycle.
     """
 
     kind: str = "measured"
@@ -44,20 +71,56 @@ class LatencyModel:
 
 
 @dataclass(frozen=True)
+class LoopConfig:
+    """How the exploration loop cycles. Seconds, metres, degrees.
+
+    The receding-horizon defaults (period and margin) were chosen on validation houses; see
+    ``experiments/results/loop/``.
+    """
+
+    kind: str = "receding_horizon"
+    replan_period_s: float = 0.5  # receding horizon: simulated seconds between cycles
+    switch_margin: float = 0.2  # a new goal must be worth (1 + margin) x the current one
+    same_goal_m: float = 0.5  # goals closer than this are the same goal
+    check_period_s: float = 0.5  # stop_and_plan: how often the path and goal are re-checked
+    initial_spin: bool = True  # turn a full circle before the first plan, as explorers do
+    face_tolerance_deg: float = 20.0  # turning to look ends with the point this close ahead
+    face_gain: float = 2.5  # turn rate per radian of heading error, as a share of the maximum
+    max_failures: int = 30  # consecutive failed plans, with nothing to follow, end as stuck
+    max_idle_passes: int = 8  # loop passes without simulated time passing before it waits
+
+    def __post_init__(self) -> None:
+        if self.kind not in LOOPS:
+            raise ValueError(f"loop must be one of {LOOPS}, got {self.kind!r}")
+        if self.replan_period_s <= 0 or self.check_period_s <= 0:
+            raise ValueError("loop periods must be > 0 seconds")
+        if self.switch_margin < 0:
+            raise ValueError("switch_margin must be >= 0")
+
+
+@dataclass(frozen=True)
 class EpisodeConfig:
-    """Everything an episode depends on besides the house. Seconds and metres."""
+    """Everything an episode depends on besides the house and the planner. Seconds, metres.
+
+    ``method`` names a preset (``scenesense_explore.planners.METHODS``); ``planner`` replaces
+    its plugin and ``planner_settings`` are merged into its settings. ``run_episode`` also
+    takes a planner object directly.
+    """
 
     seed: int = 0
-    explorer: ExplorerConfig = field(default_factory=ExplorerConfig)
+    method: str = "conservative"
+    planner: str | None = None
+    planner_settings: Mapping[str, Any] = field(default_factory=dict)
+    loop: LoopConfig = field(default_factory=LoopConfig)
     follower: FollowerConfig = field(default_factory=FollowerConfig)
     latency: LatencyModel = field(default_factory=LatencyModel)
     camera: CameraConfig = field(default_factory=lambda: CameraConfig(width=128, height=128))
     time_limit_s: float = 600.0
     coverage_target: float = 0.95
-    check_period_s: float = 0.5  # how often the current path and goal are re-validated
-    initial_spin: bool = True  # turn a full circle before the first plan, as explorers do
-    face_tolerance_deg: float = 20.0  # on arrival, turn until the frontier is this close ahead
-    max_failures: int = 30  # consecutive failed plans before the episode ends as stuck
+    clearance_margin_m: float = 0.08  # margin_time_s counts time closer than this to obstacles
+
+    def __post_init__(self) -> None:
+        resolve_method(self.method, self.planner, self.planner_settings)  # a clear error now
 
 
 @dataclass
@@ -76,141 +139,400 @@ class EpisodeResult:
 def run_episode(
     house: int | str | Path | House,
     config: EpisodeConfig | None = None,
+    planner: Planner | None = None,
     progress: bool = False,
     on_step: Callable[[SceneSenseExploreEnv], None] | None = None,
 ) -> EpisodeResult:
-    """Explore one house with the frontier explorer; see ``EpisodeConfig``. ``on_step`` is
-    called with the env after every env step (data generation records from it)."""
+    """Explore one house; see ``EpisodeConfig``. ``planner`` is any object that meets the
+    ``Planner`` interface (default: built from the config's method). ``on_step`` is called
+    with the env after every env step (data generation records from it)."""
     cfg = config or EpisodeConfig()
     seeded = seed_ompl(cfg.seed)
-    env = SceneSenseExploreEnv(
-        house=house,
-        observations=("pose",),
-        camera=cfg.camera,
-        render_mode="rgb_array",
-        coverage_target=cfg.coverage_target,
-        time_limit_s=cfg.time_limit_s,
-    )
-    _, info = env.reset(seed=cfg.seed)
-    robot = env.robot_config
-    explorer = FrontierExplorer(cfg.explorer)
-    rec = EpisodeRecorder(max_speed=robot.max_speed)
-    rec.step(info, 0.0, waiting=False)
-    dt = env.control_dt
-    bar = _progress(progress, cfg.time_limit_s, env.house.name)
-    follower, frontier, reason, failures, debt = None, None, "start", 0, 0.0
-    end_reason, done, since_check = None, False, 0.0
+    if planner is None:
+        planner = make_method(cfg.method, cfg.planner, cfg.planner_settings)
+    elif not isinstance(planner, Planner):
+        raise TypeError(f"{type(planner).__name__} does not meet the Planner interface")
+    return EpisodeRunner(house, cfg, planner, progress, on_step).run(seeded)
 
-    def advance(linear: float, angular: float, waiting: bool) -> bool:
-        nonlocal info
-        _, _, terminated, truncated, info = env.step(
-            np.array([linear / robot.max_speed, angular / robot.max_turn_rate], np.float32)
+
+@dataclass
+class _Pending:
+    """A plan computed at ``requested_s`` that the robot may use from ``ready_s``."""
+
+    plan: Plan
+    ready_s: float
+    requested_s: float
+    reason: str
+    compute_s: float
+    charged_s: float
+
+
+class EpisodeRunner:
+    """One episode's state: the env, the plan being followed, the plan in flight."""
+
+    def __init__(
+        self,
+        house: int | str | Path | House,
+        config: EpisodeConfig,
+        planner: Planner,
+        progress: bool = False,
+        on_step: Callable[[SceneSenseExploreEnv], None] | None = None,
+    ) -> None:
+        self.cfg = config
+        self.planner = planner
+        self.on_step = on_step
+        self.env = SceneSenseExploreEnv(
+            house=house,
+            observations=("pose",),
+            camera=config.camera,
+            render_mode="rgb_array",
+            coverage_target=config.coverage_target,
+            time_limit_s=config.time_limit_s,
         )
-        explorer.record_pose(env.robot.pose, env.map.voxel_size)
-        rec.step(info, env.robot.speed, waiting)
-        if on_step is not None:
-            on_step(env)
-        if bar is not None:
-            bar.n = min(bar.total, round(info["sim_time_s"], 1))
-            bar.set_postfix(coverage=f"{info['coverage']:.0%}", refresh=False)
-            bar.update(0)
-        return terminated or truncated
+        _, self.info = self.env.reset(seed=config.seed)
+        self.robot: RobotConfig = self.env.robot_config
+        self.dt = self.env.control_dt
+        self.rec = EpisodeRecorder(max_speed=self.robot.max_speed)
+        lo, hi = obstacle_rectangles(self.env.house, self.robot)
+        self.rec.set_obstacles(lo, hi, self.robot.radius, config.clearance_margin_m)
+        self.rec.step(self.info, 0.0, waiting=False, spinning=config.loop.initial_spin)
+        self.bar = _progress(progress, config.time_limit_s, self.env.house.name)
+        self._record_pose = getattr(planner, "record_pose", None)
+        self._arrived = getattr(planner, "arrived", None)
+        self.done = False
+        self.end_reason: str | None = None
+        self.debt = 0.0  # charged compute not yet turned into whole control steps
+        self.current: Plan | None = None  # the plan being followed
+        self.follower: PathFollower | None = None
+        self.looking: Plan | None = None  # a plan whose face point the robot turns to
+        self.pending: _Pending | None = None
+        self.reason = "start"  # why the next cycle happens
+        self.failures = 0
+        self.max_deviation = 0.0
+        self._idle, self._last_time = 0, self.env.sim_time
 
-    if cfg.initial_spin:
-        turn = 0.0
-        while turn < 2 * np.pi and not done:
-            done = advance(0.0, robot.max_turn_rate, waiting=False)
-            turn += robot.max_turn_rate * dt
-    facing = None  # a frontier centroid to turn towards before the next plan
-    escaping = False  # following a short escape path out of the safety margin
-    idle, last_time = 0, env.sim_time  # loop passes since the env last stepped
-    while not done:
+    # ------------------------------------------------------------------ shared steps
+    def run(self, ompl_seeded: bool = True) -> EpisodeResult:
+        if self.cfg.loop.initial_spin:
+            self.spin()
+        if self.cfg.loop.kind == "receding_horizon":
+            self._receding_horizon()
+        else:
+            self._stop_and_plan()
+        return self._finish(ompl_seeded)
+
+    def advance(
+        self, linear: float, angular: float, waiting: bool = False, spinning: bool = False
+    ) -> None:
+        """One control step with a (linear m/s, angular rad/s) command; ``waiting`` marks a
+        robot that stands still while a computation is in flight."""
+        env, robot = self.env, self.robot
+        action = np.clip([linear / robot.max_speed, angular / robot.max_turn_rate], -1, 1)
+        _, _, terminated, truncated, self.info = env.step(action.astype(np.float32))
         pose = env.robot.pose
-        idle = 0 if env.sim_time != last_time else idle + 1
-        last_time = env.sim_time
-        if idle > 8:  # decisions that keep cancelling each other: let time pass
-            done = advance(0.0, 0.0, waiting=True)
-            continue
-        if facing is not None:
-            err = heading_error(pose, facing)
-            if abs(err) > np.radians(cfg.face_tolerance_deg):
-                done = advance(
-                    0.0, float(np.clip(2.5 * err, -1, 1)) * robot.max_turn_rate, waiting=False
-                )
+        if self._record_pose is not None:
+            self._record_pose(pose, env.map.voxel_size)
+        self.rec.step(self.info, env.robot.speed, waiting, spinning)
+        if self.follower is not None:
+            self.max_deviation = max(self.max_deviation, self.follower.deviation(pose[:2]))
+        if self.on_step is not None:
+            self.on_step(env)
+        if self.bar is not None:
+            self.bar.n = min(self.bar.total, round(self.info["sim_time_s"], 1))
+            self.bar.set_postfix(coverage=f"{self.info['coverage']:.0%}", refresh=False)
+            self.bar.update(0)
+        self.done = terminated or truncated
+
+    def spin(self) -> None:
+        """Turn a full circle in place to see around the start (not counted as a stop)."""
+        turned = 0.0
+        while turned < 2 * np.pi and not self.done:
+            self.advance(0.0, self.robot.max_turn_rate, spinning=True)
+            turned += self.robot.max_turn_rate * self.dt
+
+    def face_step(self, point: np.ndarray) -> bool:
+        """Turn one control step towards ``point``; False (and no step) once it is ahead."""
+        err = heading_error(self.env.robot.pose, point)
+        if abs(err) <= np.radians(self.cfg.loop.face_tolerance_deg):
+            return False
+        turn = float(np.clip(self.cfg.loop.face_gain * err, -1, 1)) * self.robot.max_turn_rate
+        self.advance(0.0, turn)
+        return True
+
+    def charge(self, compute_s: float) -> tuple[float, int]:
+        """(charged seconds, whole control steps until the result is usable)."""
+        charged = self.cfg.latency.charge(compute_s)
+        self.debt += charged
+        steps = 0
+        while self.debt >= self.dt - 1e-12:
+            self.debt -= self.dt
+            steps += 1
+        return charged, steps
+
+    def follow(self, plan: Plan) -> None:
+        """Start following ``plan`` (an escape path precisely, to leave the margin)."""
+        follower = self.cfg.follower
+        if plan.status == "escape":
+            follower = replace(follower, arrival_tolerance=0.02, lookahead=0.15)
+        self.current, self.looking = plan, None
+        self.follower = PathFollower(plan.path, follower)
+        self.env.overlays["goal"] = plan.goal
+        self.failures = 0
+
+    def drop(self, reason: str) -> None:
+        """Stop following the current plan."""
+        self.current = self.follower = None
+        self.reason = reason
+
+    def path_still_valid(self) -> bool:
+        """The planner accepts the rest of the current path, from the point of the path
+        nearest the robot: the follower keeps the robot within its margin of the planned
+        path, so the path itself (not the robot's small offset from it) is what must stay
+        clear."""
+        pose = self.env.robot.pose
+        rest = replace(self.current, path=rest_of_path(self.follower, pose[:2]))
+        return self.planner.still_valid(self.env.map, pose, rest)
+
+    def look_done(self, plan: Plan) -> None:
+        """The robot faces the plan's point: tell the planner, then plan again."""
+        if self._arrived is not None:
+            self._arrived(plan, self.env.map)
+        self.reason = "looked"
+
+    def wait_if_idle(self) -> bool:
+        """Decisions that keep cancelling each other without time passing: let time pass."""
+        now = self.env.sim_time
+        self._idle = 0 if now != self._last_time else self._idle + 1
+        self._last_time = now
+        if self._idle > self.cfg.loop.max_idle_passes:
+            self.advance(0.0, 0.0)
+            return True
+        return False
+
+    def show_frontiers(self, plan: Plan) -> None:
+        if "frontiers" in plan.overlays:
+            self.env.overlays["frontiers"] = plan.overlays["frontiers"]
+
+    # ------------------------------------------------------------------ receding horizon
+    def _receding_horizon(self) -> None:
+        self.next_cycle_s = self.env.sim_time
+        self.last_request_s = -np.inf
+        while not self.done and self.end_reason is None:
+            if self.wait_if_idle():
                 continue
-            facing = None
-            if explorer.frontier_still_open(frontier, env.map):
-                explorer.give_up(frontier)
-        if follower is None:
-            plan = explorer.plan(env.map, pose)
-            charged = cfg.latency.charge(plan.compute_s)
-            debt += charged
-            rec.plan(info["sim_time_s"], plan.compute_s, charged, plan.status, reason)
-            env.overlays = {
-                "frontiers": np.array([f.centroid for f in plan.frontiers]).reshape(-1, 2)
-            }
-            while debt >= dt and not done:  # the robot waits for its computer
-                debt -= dt
-                done = advance(0.0, 0.0, waiting=True)
-            if done:
-                break
-            if plan.status == "ok":
-                follower, frontier, failures = (
-                    PathFollower(plan.path, cfg.follower),
-                    plan.frontier,
-                    0,
-                )
-                env.overlays["goal"] = frontier.viewpoint
-                escaping = False
-                continue
-            if plan.status == "escape":  # inside the safety margin: back out, then replan
-                precise = replace(cfg.follower, arrival_tolerance=0.02, lookahead=0.15)
-                follower, escaping, reason = PathFollower(plan.path, precise), True, "escape"
-                continue
-            if plan.status == "no_frontiers":
-                end_reason = "frontiers exhausted"
-                break
-            failures += 1
-            reason = plan.status
-            if failures >= cfg.max_failures:
-                end_reason = f"stuck ({plan.status})"
-                break
-            done = advance(0.0, 0.0, waiting=True)
-            continue
-        linear, angular = follower.command(pose)
-        if follower.done:
-            follower, reason = None, "arrived"
-            facing = None if escaping else frontier.centroid
-            continue
-        done = advance(linear, angular, waiting=False)
-        since_check += dt
-        if since_check >= cfg.check_period_s - 1e-9 and not done and not escaping:
-            since_check = 0.0
-            if not explorer.path_still_valid(env.map, follower.remaining(env.robot.pose)):
-                follower, reason = None, "path_invalid"
-            elif not explorer.frontier_still_open(frontier, env.map):
-                follower, reason = None, "goal_not_frontier"
-    if end_reason is None:
-        end_reason = (
-            "coverage target reached" if info["coverage"] >= cfg.coverage_target else "time limit"
+            if self.pending is not None and self.env.sim_time >= self.pending.ready_s - _EPS:
+                self._receive(self.pending)
+            elif self.pending is None and self._cycle_due():
+                self._request()
+            else:
+                self._act()
+
+    def _cycle_due(self) -> bool:
+        now = self.env.sim_time
+        if now >= self.next_cycle_s - _EPS:
+            return True
+        idle = self.current is None and self.looking is None
+        return idle and now > self.last_request_s + _EPS
+
+    def _request(self) -> None:
+        """One cycle: check the path being followed, plan, and put the plan in flight."""
+        now = self.env.sim_time
+        pose = self.env.robot.pose
+        t0 = time.perf_counter()
+        if self.current is not None and not self.path_still_valid():
+            self.drop("path_invalid")
+        plan = self.planner.plan(self.env.map, pose, None)
+        compute = time.perf_counter() - t0
+        charged, steps = self.charge(compute)
+        self.pending = _Pending(plan, now + steps * self.dt, now, self.reason, compute, charged)
+        self.next_cycle_s = now + self.cfg.loop.replan_period_s
+        self.last_request_s = now
+        self.reason = "period"
+        self.show_frontiers(plan)
+
+    def _receive(self, pending: _Pending) -> None:
+        """A plan became usable: switch to it, keep the current one, or count a failure."""
+        plan, self.pending = pending.plan, None
+        busy = self.current is not None or self.looking is not None
+        adopted = False
+        if plan.status == "no_frontiers":
+            self.end_reason = "frontiers exhausted"
+        elif not plan.followable:
+            if not busy:
+                self.failures += 1
+                self.reason = plan.status
+                if self.failures >= self.cfg.loop.max_failures:
+                    self.end_reason = f"stuck ({plan.status})"
+        elif not busy or plan.status == "escape" or self._clearly_better(plan):
+            self.follow(plan)
+            adopted = True
+        self.rec.plan(
+            pending.requested_s,
+            pending.compute_s,
+            pending.charged_s,
+            plan.status,
+            pending.reason,
+            adopted,
         )
-    if bar is not None:
-        bar.close()
-    metrics = rec.summary()
-    metrics.update(
-        {
-            "house": env.house.name,
-            "seed": cfg.seed,
-            "policy": cfg.explorer.policy,
-            "planner": cfg.explorer.ompl.planner,
-            "goal_rule": cfg.explorer.goal_rule,
-            "latency_model": asdict(cfg.latency),
-            "end_reason": end_reason,
-            "ompl_seeded": seeded,
-            "settings": _jsonable(asdict(cfg)),
-        }
-    )
-    return EpisodeResult(metrics, rec, env, end_reason)
+
+    def _clearly_better(self, plan: Plan) -> bool:
+        """Switch goals only when the current goal is no longer wanted or the new one is worth
+        clearly more, so goals do not flicker."""
+        current = self.current or self.looking
+        if current.status == "escape":
+            return False
+        near = self.cfg.loop.same_goal_m
+        if np.hypot(*(plan.goal - current.goal)) < near:
+            return False
+        now_worth = [
+            c.utility for c in plan.candidates if np.hypot(*(c.goal - current.goal)) < near
+        ]
+        if not now_worth:
+            return True
+        return plan.utility > (1.0 + self.cfg.loop.switch_margin) * max(now_worth)
+
+    def _act(self) -> None:
+        """One control step: turn to look, follow the path, or stand still."""
+        if self.looking is not None:
+            if not self.face_step(self.looking.face):
+                plan, self.looking = self.looking, None
+                self.look_done(plan)
+            return
+        if self.follower is not None:
+            linear, angular = self.follower.command(self.env.robot.pose)
+            if self.follower.done:
+                plan = self.current
+                self.drop("arrived")
+                if plan.look_on_arrival and plan.face is not None:
+                    self.looking = plan
+                return
+            self.advance(linear, angular)
+            return
+        self.advance(0.0, 0.0, waiting=self.pending is not None)
+
+    # ------------------------------------------------------------------ stop and plan
+    def _stop_and_plan(self) -> None:
+        facing: Plan | None = None  # arrived: turn to face its point before the next plan
+        since_check = 0.0
+        while not self.done:
+            if self.wait_if_idle():
+                continue
+            if facing is not None:
+                if self.face_step(facing.face):
+                    continue
+                self.look_done(facing)
+                facing = None
+            if self.follower is None:
+                if not self._plan_and_wait():
+                    break
+                continue
+            linear, angular = self.follower.command(self.env.robot.pose)
+            if self.follower.done:
+                plan = self.current
+                self.drop("arrived")
+                if plan.status != "escape" and plan.face is not None:
+                    facing = plan
+                continue
+            self.advance(linear, angular)
+            since_check += self.dt
+            if since_check >= self.cfg.loop.check_period_s - _EPS and not self.done:
+                since_check = 0.0
+                self._check_while_driving()
+
+    def _plan_and_wait(self) -> bool:
+        """Plan, stand still while the computer works, then follow the plan or count the
+        failure (standing one step: a stop, not a pause). False when the episode ends."""
+        plan = self.planner.plan(self.env.map, self.env.robot.pose, None)
+        charged, steps = self.charge(plan.compute_s)
+        self.rec.plan(
+            self.info["sim_time_s"], plan.compute_s, charged, plan.status, self.reason,
+            plan.followable,
+        )  # fmt: skip
+        self.show_frontiers(plan)
+        for _ in range(steps):
+            if self.done:
+                return False
+            self.advance(0.0, 0.0, waiting=True)
+        if self.done:
+            return False
+        if plan.followable:
+            self.follow(plan)
+            self.reason = "escape" if plan.status == "escape" else self.reason
+            return True
+        if plan.status == "no_frontiers":
+            self.end_reason = "frontiers exhausted"
+            return False
+        self.failures += 1
+        self.reason = plan.status
+        if self.failures >= self.cfg.loop.max_failures:
+            self.end_reason = f"stuck ({plan.status})"
+            return False
+        self.advance(0.0, 0.0)
+        return True
+
+    def _check_while_driving(self) -> None:
+        """Every check period: drop a path that became blocked or a goal that closed."""
+        if self.current.status == "escape":
+            return
+        goal_open = getattr(self.planner, "goal_still_open", None)
+        if not self.path_still_valid():
+            self.drop("path_invalid")
+        elif goal_open is not None and not goal_open(self.env.map, self.current):
+            self.drop("goal_not_frontier")
+
+    # ------------------------------------------------------------------ results
+    def _finish(self, ompl_seeded: bool) -> EpisodeResult:
+        cfg, info = self.cfg, self.info
+        if self.end_reason is None:
+            reached = info["coverage"] >= cfg.coverage_target
+            self.end_reason = "coverage target reached" if reached else "time limit"
+        if self.bar is not None:
+            self.bar.close()
+        plugin, _ = resolve_method(cfg.method, cfg.planner, cfg.planner_settings)
+        planner_config = getattr(self.planner, "config", None)
+        metrics = self.rec.summary()
+        metrics.update(
+            {
+                "house": self.env.house.name,
+                "seed": cfg.seed,
+                "method": cfg.method,
+                "planner": type(self.planner).__name__,
+                "loop": cfg.loop.kind,
+                "latency_model": asdict(cfg.latency),
+                "end_reason": self.end_reason,
+                "max_path_deviation_m": self.max_deviation,
+                "ompl_seeded": ompl_seeded,
+                "settings": _jsonable(asdict(cfg)),
+                "planner_settings": _jsonable(
+                    asdict(planner_config) if dataclasses.is_dataclass(planner_config) else {}
+                ),
+            }
+        )
+        if getattr(self.planner, "config", None) is not None and plugin:
+            metrics["policy"] = getattr(planner_config, "policy", None)
+        return EpisodeResult(metrics, self.rec, self.env, self.end_reason)
+
+
+def rest_of_path(follower: PathFollower, xy: np.ndarray) -> np.ndarray:
+    """The path still to drive: from the point of the current segment nearest ``xy`` on."""
+    path = follower.path
+    k = min(follower.progress, len(path) - 2)
+    if k < 0:
+        return path.copy()
+    a, b = path[k], path[k + 1]
+    seg = b - a
+    t = float(np.clip(np.dot(xy - a, seg) / max(np.dot(seg, seg), 1e-12), 0.0, 1.0))
+    return np.vstack([a + t * seg, path[k + 1 :]])
+
+
+def obstacle_rectangles(house: House, robot: RobotConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) lower and upper x, y corners of the house's boxes at the robot's height: what
+    the robot's body can touch, for its clearance."""
+    z0, z1 = robot.clearance, robot.clearance + robot.height
+    boxes = [b for b in collision_boxes(house) if b.hi[2] > z0 and b.lo[2] < z1]
+    lo = np.array([b.lo[:2] for b in boxes], float).reshape(-1, 2)
+    hi = np.array([b.hi[:2] for b in boxes], float).reshape(-1, 2)
+    return lo, hi
 
 
 def _progress(enabled: bool, total: float, name: str):
@@ -227,7 +549,7 @@ def _progress(enabled: bool, total: float, name: str):
 
 
 def _jsonable(value):
-    if isinstance(value, dict):
+    if isinstance(value, Mapping):
         return {k: _jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_jsonable(v) for v in value]

@@ -35,25 +35,24 @@ def write_episode(result, out: Path) -> list[Path]:
     ax.plot(traj[:, 0], traj[:, 4] * 100, color="tab:blue")
     for level in (50, 80, 90):
         ax.axhline(level, color="grey", lw=0.5, ls=":")
-    waiting = np.array(result.recorder.waiting)
-    if waiting.any():
-        ax.fill_between(
-            traj[:, 0],
-            0,
-            100,
-            where=waiting,
-            color="tab:red",
-            alpha=0.25,
-            step="pre",
-            label="paused (waiting for a plan)",
-        )
+    shades = (
+        (result.recorder.stopped(), "tab:orange", "stopped (under 10 % of top speed, >= 0.3 s)"),
+        (np.array(result.recorder.waiting, bool), "tab:red", "paused (waiting for a plan)"),
+    )
+    for mask, color, label in shades:
+        if mask.any():
+            ax.fill_between(
+                traj[:, 0], 0, 100, where=mask, color=color, alpha=0.25, step="pre", label=label
+            )
+    if any(mask.any() for mask, _, _ in shades):
         ax.legend(loc="lower right", fontsize=8)
     m = result.metrics
     ax.set(
         xlabel="simulated time (s)",
         ylabel="coverage (%)",
         ylim=(0, 100),
-        title=f"{m['house']}, {m['policy']}: {m['coverage_final']:.1%}",
+        title=f"{m['house']}, {m['method']} ({m['loop']}): {m['coverage_final']:.1%}, "
+        f"{m['stops']} stops ({m['stop_time_s']:.0f} s), {m['pauses']} pauses",
     )
     fig.tight_layout()
     coverage_path = out / "coverage.png"

@@ -1,0 +1,120 @@
+"""Planner plugins and methods.
+
+A *plugin* is a factory that builds a ``Planner`` from keyword settings; plugins register
+here or, from a third-party package, through the entry-point group ``ENTRY_POINT_GROUP``::
+
+    [project.entry-points."scenesense_explore.planners"]
+    my_planner = "my_package.module:MyPlanner"
+
+A *method* is a named preset: a plugin plus its settings. Sweeps, the CLI and reports name
+methods; ``conservative`` and ``optimistic`` are the frontier explorer with either collision
+policy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from typing import Any
+
+from scenesense_explore.planners.explorer import FrontierExplorer
+from scenesense_explore.planners.interface import Planner
+
+ENTRY_POINT_GROUP = "scenesense_explore.planners"
+
+_PLUGINS: dict[str, Callable[..., Planner]] = {"frontier": FrontierExplorer.from_settings}
+
+
+@dataclass(frozen=True)
+class Method:
+    """A named preset: which plugin, with which settings."""
+
+    planner: str
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    description: str = ""
+
+
+METHODS: dict[str, Method] = {
+    "conservative": Method(
+        "frontier", {"policy": "conservative"}, "frontier explorer; unobserved columns block"
+    ),
+    "optimistic": Method(
+        "frontier", {"policy": "optimistic"}, "frontier explorer; unknown space is free"
+    ),
+}
+
+
+def register_planner(name: str, factory: Callable[..., Planner]) -> None:
+    """Make ``factory(**settings)`` available as plugin ``name``."""
+    if not callable(factory):
+        raise TypeError(f"planner factory for {name!r} must be callable")
+    _PLUGINS[name] = factory
+
+
+def register_method(name: str, method: Method) -> None:
+    """Add a named preset (its plugin must exist when the method is built)."""
+    METHODS[name] = method
+
+
+def _entry_point_plugins() -> dict[str, Any]:
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def planner_names() -> tuple[str, ...]:
+    """Every plugin name: registered here and advertised by installed packages."""
+    return tuple(sorted(set(_PLUGINS) | set(_entry_point_plugins())))
+
+
+def method_names() -> tuple[str, ...]:
+    return tuple(METHODS)
+
+
+def _factory(name: str) -> Callable[..., Planner]:
+    if name not in _PLUGINS:
+        advertised = _entry_point_plugins()
+        if name not in advertised:
+            raise ValueError(f"unknown planner plugin {name!r}; choose from {planner_names()}")
+        _PLUGINS[name] = advertised[name].load()
+    return _PLUGINS[name]
+
+
+def make_planner(name: str, **settings: Any) -> Planner:
+    """Build plugin ``name`` with ``settings``; checks that it meets the ``Planner``
+    interface."""
+    planner = _factory(name)(**settings)
+    if not isinstance(planner, Planner):
+        raise TypeError(
+            f"planner plugin {name!r} built a {type(planner).__name__}, which lacks "
+            "plan(occ_map, pose, prior=None) and still_valid(occ_map, pose, plan)"
+        )
+    return planner
+
+
+def resolve_method(
+    name: str, planner: str | None = None, settings: Mapping[str, Any] | None = None
+) -> tuple[str, dict[str, Any]]:
+    """(plugin, settings) of method ``name``, with the plugin and settings overridden."""
+    if name not in METHODS:
+        raise ValueError(f"unknown method {name!r}; choose from {method_names()}")
+    method = METHODS[name]
+    merged = _merge(dict(method.settings), dict(settings or {}))
+    return planner or method.planner, merged
+
+
+def make_method(
+    name: str, planner: str | None = None, settings: Mapping[str, Any] | None = None
+) -> Planner:
+    """Build method ``name`` (optionally with another plugin or extra settings)."""
+    plugin, merged = resolve_method(name, planner, settings)
+    return make_planner(plugin, **merged)
+
+
+def _merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    """Settings merged key by key, nested mappings (such as ``ompl``) included."""
+    for key, value in extra.items():
+        if isinstance(value, Mapping) and isinstance(base.get(key), Mapping):
+            base[key] = _merge(dict(base[key]), dict(value))
+        else:
+            base[key] = value
+    return base

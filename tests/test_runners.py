@@ -1,0 +1,264 @@
+"""The exploration loop: episodes, latency, replanning while moving, the CLI's episodes."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from scenesense_explore.houses import Box, boxes_to_mesh, export_mesh
+from scenesense_explore.metrics import EpisodeRecorder
+from scenesense_explore.planners import Candidate, Plan
+from scenesense_explore.runners import (
+    LOOPS,
+    EpisodeConfig,
+    LatencyModel,
+    LoopConfig,
+    run_episode,
+)
+
+
+def test_metrics_of_a_scripted_trajectory_are_exact():
+    rec = EpisodeRecorder(max_speed=1.0)
+    speeds = [0.0, 0.5, 0.5, 0.05, 0.0, 0.5, 0.5, 0.5, 0.0, 0.0]
+    waiting = [False, False, False, True, True, False, False, False, True, True]
+    coverage = [0.1, 0.3, 0.5, 0.5, 0.5, 0.7, 0.85, 0.9, 0.9, 0.9]
+    for i in range(10):
+        info = {
+            "sim_time_s": 0.1 * i,
+            "coverage": coverage[i],
+            "floor_area_m2": 10 * coverage[i],
+            "pose": (0.05 * i, 0.0, 0.0),
+            "collisions": i // 5,
+            "collision_time_s": 0.02 * i,
+        }
+        rec.step(info, speeds[i], waiting[i])
+    rec.plan(0.0, 0.010, 0.010, "ok", "start")
+    rec.plan(0.3, 0.030, 0.030, "no_path", "path_invalid")
+    rec.plan(0.5, 0.020, 0.020, "ok", "period", adopted=False)  # computed, not switched to
+    m = rec.summary()
+    assert m["time_to_50_s"] == pytest.approx(0.2) and m["time_to_80_s"] == pytest.approx(0.6)
+    assert m["time_to_90_s"] == pytest.approx(0.7)
+    assert m["distance_to_90_m"] == pytest.approx(0.35)
+    assert m["path_length_m"] == pytest.approx(0.45)
+    assert m["pauses"] == 2 and m["pause_time_s"] == pytest.approx(0.4)
+    assert m["longest_pause_s"] == pytest.approx(0.2)
+    assert m["stop_and_go"] == 2
+    assert m["collisions"] == 1 and m["collision_time_s"] == pytest.approx(0.18)
+    assert m["plans"] == 3 and m["plans_adopted"] == 1
+    assert m["replans"] == 0 and m["replan_reasons"] == {}
+    assert m["plan_failures"] == 1 and m["planning_ms_median"] == pytest.approx(20.0)
+
+
+def test_latency_models():
+    assert LatencyModel("zero").charge(0.3) == 0.0
+    assert LatencyModel("measured").charge(0.3) == 0.3
+    assert LatencyModel("fixed", 0.5).charge(0.3) == 0.5
+    with pytest.raises(ValueError):
+        LatencyModel("random")
+
+
+@pytest.fixture(scope="module")
+def closed_room(tmp_path_factory):
+    """A 4 x 4 m closed room (floor, ceiling, four walls) as a mesh file."""
+    room = [
+        Box((-2, -2, -0.1), (2, 2, 0.0)),
+        Box((-2, -2, 2.5), (2, 2, 2.6)),
+        Box((-2, -2, 0), (-1.8, 2, 2.5)),
+        Box((1.8, -2, 0), (2, 2, 2.5)),
+        Box((-1.8, -2, 0), (1.8, -1.8, 2.5)),
+        Box((-1.8, 1.8, 0), (1.8, 2, 2.5)),
+    ]
+    return str(export_mesh(boxes_to_mesh(room), tmp_path_factory.mktemp("room") / "room.ply"))
+
+
+@pytest.mark.parametrize("loop", LOOPS)
+def test_episode_ends_with_a_reason_in_a_closed_room(closed_room, loop):
+    cfg = EpisodeConfig(
+        latency=LatencyModel("zero"),
+        loop=LoopConfig(kind=loop),
+        time_limit_s=60,
+        coverage_target=1.0,
+    )
+    result = run_episode(closed_room, cfg)
+    m = result.metrics
+    assert result.end_reason == "frontiers exhausted"
+    assert m["coverage_final"] > 0.9 and m["collisions"] == 0 and m["loop"] == loop
+    assert m["min_clearance_m"] > 0.0 and m["stops"] >= 0
+
+
+class ScriptedPlanner:
+    """Plans straight lines to scripted goals: ``script(call) -> (goal, utility, candidates)``."""
+
+    def __init__(self, script):
+        self.script = script
+        self.calls = 0
+
+    def plan(self, occ_map, pose, prior=None):
+        goal, utility, candidates = self.script(self.calls)
+        self.calls += 1
+        goal = np.asarray(goal, float)
+        path = np.stack([np.asarray(pose[:2], float), goal])
+        return Plan("ok", path, utility=utility, candidates=candidates)
+
+    def still_valid(self, occ_map, pose, plan):
+        return True
+
+
+def scripted_episode(room, script, margin=0.2, time_limit_s=2.6):
+    cfg = EpisodeConfig(
+        latency=LatencyModel("zero"),
+        loop=LoopConfig(replan_period_s=0.5, switch_margin=margin, initial_spin=False),
+        time_limit_s=time_limit_s,
+    )
+    planner = ScriptedPlanner(script)
+    result = run_episode(room, cfg, planner=planner)
+    return result, planner
+
+
+A, B = (1.2, 1.2), (-1.2, 1.2)
+
+
+def test_a_plan_that_stays_valid_is_kept_through_replanning_cycles(closed_room):
+    result, planner = scripted_episode(closed_room, lambda call: (A, 1.0, [Candidate(A, 1.0)]))
+    plans = result.recorder.plans
+    assert planner.calls >= 5, "the planner runs every cycle while the robot drives"
+    assert sum(p["adopted"] for p in plans) == 1, "the first plan is kept: same goal"
+    assert result.metrics["replans"] == 0
+    assert result.metrics["pauses"] == 0
+
+
+@pytest.mark.parametrize(("worth", "switched"), [(1.1, False), (1.5, True)])
+def test_a_new_goal_must_be_clearly_better_to_switch(closed_room, worth, switched):
+    def script(call):
+        if call == 0:
+            return A, 1.0, [Candidate(A, 1.0)]
+        return B, worth, [Candidate(B, worth), Candidate(A, 1.0)]
+
+    result, _ = scripted_episode(closed_room, script, margin=0.2)
+    adopted = [p for p in result.recorder.plans if p["adopted"]]
+    assert (len(adopted) > 1) == switched
+
+
+def test_a_goal_no_longer_wanted_is_dropped(closed_room):
+    def script(call):
+        if call == 0:
+            return A, 1.0, [Candidate(A, 1.0)]
+        return B, 0.5, [Candidate(B, 0.5)]  # A is no longer among the goals
+
+    result, _ = scripted_episode(closed_room, script)
+    adopted = [p for p in result.recorder.plans if p["adopted"]]
+    assert len(adopted) == 2 and adopted[1]["reason"] == "period"
+
+
+def test_planning_latency_delays_the_plan_but_does_not_freeze_the_robot(closed_room):
+    cfg = EpisodeConfig(
+        latency=LatencyModel("fixed", 0.3),
+        loop=LoopConfig(replan_period_s=0.5, initial_spin=False),
+        time_limit_s=2.5,  # the robot has not reached A yet
+    )
+    planner = ScriptedPlanner(lambda call: (A, 1.0, [Candidate(A, 1.0)]))
+    result = run_episode(closed_room, cfg, planner=planner)
+    m = result.metrics
+    # only the very first plan is waited for (0.3 s); later ones arrive while driving
+    assert m["pauses"] == 1 and m["pause_time_s"] == pytest.approx(0.3)
+    assert planner.calls >= 5
+
+
+def test_any_planner_object_drives_the_episode_and_bad_ones_are_refused(closed_room):
+    with pytest.raises(TypeError, match="Planner interface"):
+        run_episode(closed_room, EpisodeConfig(time_limit_s=1.0), planner=object())
+    with pytest.raises(ValueError, match="unknown method"):
+        EpisodeConfig(method="teleport")
+    with pytest.raises(ValueError, match="loop must be one of"):
+        LoopConfig(kind="sprint")
+    with pytest.raises(ValueError, match="unknown frontier explorer settings"):
+        run_episode(closed_room, EpisodeConfig(planner_settings={"speed": 3}))
+
+
+def run_cli(tmp_path, name, latency, loop):
+    out = tmp_path / name
+    cmd = [
+        sys.executable,
+        "-m",
+        "scenesense_explore.cli",
+        "explore",
+        "--house",
+        "9",
+        "--seed",
+        "3",
+        "--method",
+        "optimistic",
+        "--loop",
+        loop,
+        "--latency",
+        latency,
+        "--latency-s",
+        "0.05",
+        "--time-limit",
+        "20",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
+    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    return json.loads((out / "metrics.json").read_text()), out
+
+
+@pytest.mark.parametrize(
+    ("latency", "loop"),
+    [("zero", "receding_horizon"), ("fixed", "receding_horizon"), ("fixed", "stop_and_plan")],
+)
+def test_same_seed_gives_the_same_episode(tmp_path, latency, loop):
+    a, out = run_cli(tmp_path, "a", latency, loop)
+    run_cli(tmp_path, "b", latency, loop)
+    assert (tmp_path / "a" / "metrics.json").read_bytes() == (
+        tmp_path / "b" / "metrics.json"
+    ).read_bytes()
+    assert (tmp_path / "a" / "trajectory.csv").read_bytes() == (
+        tmp_path / "b" / "trajectory.csv"
+    ).read_bytes()
+    assert a["path_length_m"] > 1.0 and a["loop"] == loop and a["method"] == "optimistic"
+    for key in (
+        "coverage_final",
+        "time_to_90_s",
+        "stops",
+        "stop_time_s",
+        "longest_stop_s",
+        "pauses",
+        "pause_time_s",
+        "collisions",
+        "min_clearance_m",
+        "margin_time_s",
+        "path_length_m",
+        "latency_model",
+    ):
+        assert key in a
+    assert "planning_ms_median" in json.loads((out / "timing.json").read_text())
+    for name in ("trajectory.csv", "coverage.png", "run.png"):
+        assert (out / name).stat().st_size > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["conservative", "optimistic"])
+def test_baselines_explore_a_test_house(method):
+    m = run_episode(9, EpisodeConfig(method=method, latency=LatencyModel("zero"))).metrics
+    assert m["coverage_final"] >= 0.9 and m["time_to_90_s"] is not None
+    if method == "conservative":
+        assert m["collisions"] == 0
+
+
+@pytest.mark.slow
+def test_follower_stays_within_the_margin_on_the_reproduced_corner_case():
+    """House 9, seed 0, conservative, fixed latency 0.05 s, old loop: pure pursuit used to cut
+    a wardrobe corner by 0.155 m (margin 0.08 m) at 123.9 s."""
+    cfg = EpisodeConfig(
+        method="conservative",
+        loop=LoopConfig(kind="stop_and_plan"),
+        latency=LatencyModel("fixed", 0.05),
+        time_limit_s=200.0,
+    )
+    m = run_episode(9, cfg).metrics
+    assert m["collisions"] == 0
+    assert m["max_path_deviation_m"] <= 0.08
