@@ -1,16 +1,12 @@
 """SceneSense Explore: does predicting unseen 3D occupancy make exploration faster and safer?
 
-Rooms, upstream to downstream: houses -> sensors -> mapping -> metrics -> env -> predictor ->
-planners. A room imports only from rooms upstream of it.
+Rooms, upstream to downstream: houses -> sensors -> mapping -> metrics -> {env, predictor,
+planners} -> runners -> cli. A room imports only from rooms upstream of it; planner plugins
+need neither the env nor torch. Importing the package registers the Gymnasium env and changes
+no other global state.
 """
 
-import warnings as _warnings
-
 import gymnasium as _gym
-
-# numba probes TBB first and warns when the system's TBB is too old; it then falls back to
-# another threading layer, which is what we want on every machine.
-_warnings.filterwarnings("ignore", message="The TBB threading layer requires")
 
 __version__ = "0.1.0"
 

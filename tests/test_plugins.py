@@ -125,3 +125,19 @@ def test_plans_are_checked_when_made():
     plan = Plan("ok", np.array([[0.0, 0.0], [1.0, 2.0]]))
     np.testing.assert_array_equal(plan.goal, [1.0, 2.0])
     assert plan.followable and not Plan("no_path").followable
+
+
+def test_importing_the_package_changes_no_global_state():
+    code = (
+        "import warnings, logging\n"
+        "from ompl import util as ou\n"
+        "import numpy, scipy.special, scipy.ndimage, gymnasium, numba, fcl, mujoco, open3d\n"
+        "import trimesh, tqdm  # third-party libraries set their own filters\n"
+        "before = (list(warnings.filters), ou.getLogLevel(), logging.root.level,"
+        " list(logging.root.handlers))\n"
+        "import scenesense_explore, scenesense_explore.planners, scenesense_explore.runners\n"
+        "after = (list(warnings.filters), ou.getLogLevel(), logging.root.level,"
+        " list(logging.root.handlers))\n"
+        "assert before == after, (before, after)\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=120)

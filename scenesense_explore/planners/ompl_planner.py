@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,7 +25,6 @@ PLANNERS: dict[str, Callable] = {
 # timed condition instead: bounded by time, hence not bit-deterministic.
 TIMED_PLANNERS = frozenset({"PRMstar"})
 
-ou.setLogLevel(ou.LogLevel.LOG_WARN)
 _SEEDED: list[int] = []
 
 
@@ -35,11 +35,22 @@ def seed_ompl(seed: int) -> bool:
     episode). Returns whether the seed took effect."""
     if _SEEDED:
         return _SEEDED[0] == seed
-    ou.setLogLevel(ou.LogLevel.LOG_NONE)
-    ou.RNG.setSeed(int(seed) % (2**31 - 2) + 1)
-    ou.setLogLevel(ou.LogLevel.LOG_WARN)
+    with _ompl_log(ou.LogLevel.LOG_NONE):
+        ou.RNG.setSeed(int(seed) % (2**31 - 2) + 1)
     _SEEDED.append(seed)
     return True
+
+
+@contextmanager
+def _ompl_log(level):
+    """OMPL's global log level set for a block and restored after it: OMPL logs every
+    planner's progress at its default level, which would flood an episode's output."""
+    previous = ou.getLogLevel()
+    ou.setLogLevel(level)
+    try:
+        yield
+    finally:
+        ou.setLogLevel(previous)
 
 
 @dataclass(frozen=True)
@@ -94,10 +105,11 @@ def plan_path(
         budget[0] += 1
         return budget[0] > config.iterations
 
-    if config.planner in TIMED_PLANNERS:
-        setup.solve(ob.timedPlannerTerminationCondition(config.time_budget_s))
-    else:
-        setup.solve(ob.PlannerTerminationCondition(exhausted))
+    with _ompl_log(ou.LogLevel.LOG_WARN):
+        if config.planner in TIMED_PLANNERS:
+            setup.solve(ob.timedPlannerTerminationCondition(config.time_budget_s))
+        else:
+            setup.solve(ob.PlannerTerminationCondition(exhausted))
     if not setup.haveExactSolutionPath():
         return None
     path = setup.getSolutionPath()
