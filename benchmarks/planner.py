@@ -15,7 +15,8 @@ import time
 import numpy as np
 
 from scenesense_explore.houses import HouseConfig, generate_house
-from scenesense_explore.planners import EpisodeConfig, FrontierExplorer, LatencyModel, run_episode
+from scenesense_explore.planners import FrontierExplorer
+from scenesense_explore.runners import EpisodeConfig, LatencyModel, run_episode
 
 FUEL_BUDGET_MS = 100.0
 TARGET_MS = 50.0
@@ -29,7 +30,7 @@ def main() -> dict:
     cycles = np.array([p["compute_s"] for p in result.recorder.plans]) * 1e3
     env = result.env
     bounds = env.house.mesh.bounds
-    explorer = FrontierExplorer(cfg.explorer)  # the explorer's view of the final map
+    explorer = FrontierExplorer()  # the explorer's view of the final map
     explorer.record_pose(env.robot.pose, env.map.voxel_size)
     explorer_checker = explorer.update_checker(env.map)
     rng = np.random.default_rng(0)

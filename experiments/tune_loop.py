@@ -1,5 +1,6 @@
-"""Choose the receding-horizon loop's replanning period and switching margin on validation
-houses (seed % 10 == 8), never on the test houses the results report.
+"""Choose the receding-horizon loop's replanning period and switching margin, and the frontier
+explorer's turn cost, on validation houses (seed % 10 == 8), never on the test houses the
+results report.
 
     python experiments/tune_loop.py --houses 5 --out experiments/results/loop
 
@@ -32,44 +33,61 @@ def main() -> None:
     parser.add_argument("--houses", type=int, default=5)
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--periods", type=float, nargs="+", default=[0.25, 0.5, 1.0])
-    parser.add_argument("--margins", type=float, nargs="+", default=[0.1, 0.3, 0.6])
+    parser.add_argument("--margins", type=float, nargs="+", default=[0.2, 0.5])
+    parser.add_argument("--turn-costs", type=float, nargs="+", default=[0.5, 1.5])
     parser.add_argument("--latency-s", type=float, default=0.05, help="fixed planning latency")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--time-limit", type=float, default=300.0)
     parser.add_argument("--out", type=Path, default=Path("experiments/results/loop"))
     args = parser.parse_args()
     houses = seeds_for("val", args.houses)
-    settings = [{"kind": "stop_and_plan"}] + [
+    loops = [{"kind": "stop_and_plan"}] + [
         {"kind": "receding_horizon", "replan_period_s": p, "switch_margin": m}
         for p, m in itertools.product(args.periods, args.margins)
+    ]
+    settings = [
+        {"loop": loop, "planner_settings": {"turn_cost": c}}
+        for c in args.turn_costs
+        for loop in loops
     ]
     jobs = [
         {
             "house": house,
             "seed": seed,
             "method": method,
-            "loop": loop,
+            **setting,
             "latency": {"kind": "fixed", "fixed_s": args.latency_s},
             "time_limit_s": args.time_limit,
         }
-        for loop in settings
+        for setting in settings
         for house in houses
         for seed in range(args.seeds)
         for method in METHODS
     ]
     rows = run_jobs(jobs, args.out / "tuning.jsonl", args.workers, "tuning")
     table, scores = [], {}
-    for loop in settings:
-        name = json.dumps(loop, sort_keys=True)
-        sub = [r for r in rows if r["job"]["loop"] == loop and r["metrics"]]
+    for setting in settings:
+        name = json.dumps(setting, sort_keys=True)
+        sub = [
+            r
+            for r in rows
+            if r["metrics"]
+            and r["job"]["loop"] == setting["loop"]
+            and r["job"]["planner_settings"] == setting["planner_settings"]
+        ]
         fig = {k: mean([figure(r, k) for r in sub]) for k in KEYS}
         score = fig["time_to_90_s"] + fig["stop_time_s"]
-        if loop["kind"] == "receding_horizon":
+        if setting["loop"]["kind"] == "receding_horizon":
             scores[name] = score
-        table.append({"loop": loop, "episodes": len(sub), "score": score, **fig})
+        table.append({**setting, "episodes": len(sub), "score": score, **fig})
     best = json.loads(min(scores, key=scores.get))
-    result = {"houses": houses, "seeds": args.seeds, "latency_s": args.latency_s,
-              "chosen": best, "settings": table}
+    result = {
+        "houses": houses,
+        "seeds": args.seeds,
+        "latency_s": args.latency_s,
+        "chosen": best,
+        "settings": table,
+    }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "tuning.json").write_text(json.dumps(result, indent=2))
     for row in table:

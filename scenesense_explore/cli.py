@@ -8,6 +8,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import get_args
 
 
 def _house_from_args(args: argparse.Namespace):
@@ -253,7 +254,12 @@ def cmd_predict_ablation(args: argparse.Namespace) -> int:
     return 0
 
 
+CLI_PRESETS = ("lean", "paper")
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from scenesense_explore.houses import MESH_FORMATS, SPLITS
+    from scenesense_explore.houses.loading import UpAxis
     from scenesense_explore.planners import GOAL_RULES, PLANNERS, method_names, planner_names
     from scenesense_explore.runners import LATENCY_KINDS, LOOPS
 
@@ -269,10 +275,15 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--seed", type=int, default=0, help="procedural house seed (default 0)")
     src.add_argument("--mesh", type=Path, help="a .glb/.gltf/.obj/.ply house mesh instead")
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--format", choices=["ply", "glb", "obj"], default="ply", help="mesh format")
+    p.add_argument(
+        "--format",
+        choices=[f.lstrip(".") for f in MESH_FORMATS],
+        default="ply",
+        help="mesh format",
+    )
     p.add_argument(
         "--up-axis",
-        choices=["auto", "x", "y", "z"],
+        choices=get_args(UpAxis),
         default="auto",
         help="up axis of --mesh (auto: y for glTF, z otherwise)",
     )
@@ -325,7 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_explore)
 
     p = sub.add_parser("datagen", help="record predictor training data from explored houses")
-    p.add_argument("--split", choices=["train", "val", "test"], default="train")
+    p.add_argument("--split", choices=SPLITS, default="train")
     p.add_argument("--houses", type=int, default=24, help="number of houses of the split")
     p.add_argument("--episode-time", type=float, default=150.0, help="simulated s per house")
     p.add_argument("--record-every", type=float, default=1.0, help="simulated s per sample")
@@ -335,7 +346,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train", help="train the occupancy diffusion model")
     p.add_argument("--data", type=Path, required=True, help="folder of datagen shards")
-    p.add_argument("--preset", choices=["lean", "paper"], default="lean")
+    # the predictor's PRESETS, spelled out: importing the predictor loads torch (a test
+    # checks that the two agree)
+    p.add_argument("--preset", choices=CLI_PRESETS, default="lean")
     p.add_argument(
         "--conditioning",
         action=argparse.BooleanOptionalAction,
@@ -354,7 +367,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("predict-eval", help="score the predictor against the running map")
-    p.add_argument("--split", choices=["val", "test"], default="test")
+    p.add_argument("--split", choices=[s for s in SPLITS if s != "train"], default="test")
     p.add_argument("--data", type=Path, default=None, help="shards (default runs/data/SPLIT)")
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped model")
     p.add_argument("--k", type=int, default=4, help="samples voted per prediction")

@@ -141,3 +141,10 @@ def test_importing_the_package_changes_no_global_state():
         "assert before == after, (before, after)\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=120)
+
+
+def test_cli_presets_are_the_predictors():
+    from scenesense_explore.cli import CLI_PRESETS
+    from scenesense_explore.predictor.config import PRESETS
+
+    assert CLI_PRESETS == PRESETS

@@ -262,3 +262,15 @@ def test_follower_stays_within_the_margin_on_the_reproduced_corner_case():
     m = run_episode(9, cfg).metrics
     assert m["collisions"] == 0
     assert m["max_path_deviation_m"] <= 0.08
+
+
+def test_path_helpers():
+    from scenesense_explore.planners import PathFollower
+    from scenesense_explore.runners.episode import polyline_prefix, rest_of_path
+
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]])
+    np.testing.assert_allclose(polyline_prefix(path, 0.4), [[0, 0], [0.4, 0]])
+    np.testing.assert_allclose(polyline_prefix(path, 1.5), [[0, 0], [1, 0], [1, 0.5]])
+    np.testing.assert_allclose(polyline_prefix(path, 9.0), path)
+    follower = PathFollower(path)
+    np.testing.assert_allclose(rest_of_path(follower, np.array([0.3, 0.05])), [[0.3, 0], *path[1:]])

@@ -1,4 +1,13 @@
-"""Pure-pursuit path following: turns a polyline into linear and angular velocity commands."""
+"""Pure-pursuit path following: turns a polyline into linear and angular velocity commands.
+
+The planner checks the path with a safety margin around the robot's body, so the follower
+keeps the robot's centre within ``max_deviation`` of the polyline: the lookahead point waits
+at each sharp vertex until the robot is close to it (pure pursuit would otherwise cut the
+corner, as it did beside a wardrobe when a 0.38 m first leg was shorter than the lookahead),
+it is pulled back along the path while the straight line to it would leave the margin (a
+curve of shallow vertices), and the speed is capped so that the robot can always brake to a
+stop inside the margin, both before each sharp vertex and along its current heading.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +18,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class FollowerConfig:
-    """Metres, metres per second, radians per second."""
+    """Metres, metres per second, radians per second; ``max_decel`` in m/s², angles in
+    degrees."""
 
     lookahead: float = 0.5
     cruise_speed: float = 0.7
@@ -17,6 +27,27 @@ class FollowerConfig:
     turn_gain: float = 2.5
     arrival_tolerance: float = 0.25
     slow_down_distance: float = 0.6
+    # Speed falls as cos(heading error) to this power: 3 nearly turns in place first; lower
+    # values drive while turning (the braking caps still keep the robot inside the margin).
+    heading_exponent: float = 3.0
+    # Braking deceleration the speed caps plan with (m/s²): below the robot's limit (2 m/s²)
+    # so that the robot can always follow the braking curve they set.
+    max_decel: float = 1.5
+    # An interior vertex whose heading change exceeds this (degrees) is sharp.
+    corner_angle_deg: float = 15.0
+    # The lookahead point moves past a sharp vertex only once the robot is this close (m).
+    corner_reach: float = 0.3
+    # How far (m) the robot's centre may leave the polyline: the planner's safety margin.
+    max_deviation: float = 0.08
+    # Seconds (s) from a command to the start of braking: the 0.1 s control period plus the
+    # robot's velocity tracking lag (about one 0.02 s physics step); the caps let the robot
+    # travel this long at the commanded speed before it brakes.
+    response_time: float = 0.12
+    # The follower plans to keep this far (m) inside max_deviation, for what its braking
+    # model leaves out (the body's velocity lags its command; it turns while it brakes).
+    deviation_buffer: float = 0.005
+    # False: the plain pure pursuit of old (cuts corners; no braking caps), for comparison.
+    corner_braking: bool = True
 
 
 class PathFollower:
@@ -27,12 +58,46 @@ class PathFollower:
         self.config = config or FollowerConfig()
         self.progress = 0  # index of the segment being followed
         self.done = len(self.path) < 2
+        self._speed = 0.0  # estimate of the robot's speed (m/s), from the commands given
+        seg = np.diff(self.path, axis=0)
+        self._lengths = np.hypot(seg[:, 0], seg[:, 1])
+        self._arc = np.concatenate([[0.0], np.cumsum(self._lengths)])  # m to each vertex
+        heading = np.arctan2(seg[:, 1], seg[:, 0])
+        turn = np.abs((np.diff(heading) + np.pi) % (2 * np.pi) - np.pi)
+        # turn[i - 1] is the heading change at vertex i; the ends are never sharp
+        self._turn = np.concatenate([[0.0], turn, [0.0]])[: len(self.path)]
+        self._sharp = self._turn > np.radians(self.config.corner_angle_deg)
+        self._braking = self.config.corner_braking and len(self.path) >= 2
+        self._sharp &= self._braking
+        cfg, v = self.config, self.config.cruise_speed
+        # beyond this distance (m) no stop needs braking from cruise speed
+        self._reach = v * cfg.response_time + v**2 / (2 * cfg.max_decel)
 
     def remaining(self, xy: np.ndarray) -> np.ndarray:
         """The rest of the path from the robot's position."""
         return np.vstack([xy[None, :2], self.path[self.progress + 1 :]])
 
+    def deviation(self, xy: np.ndarray) -> float:
+        """Planar distance (m) from ``xy`` to the nearest point of the path."""
+        p = np.asarray(xy, float)[:2]
+        if len(self.path) < 2:
+            return float(np.hypot(*(p - self.path[0]))) if len(self.path) else 0.0
+        return self._foot(p)[0]
+
+    def _foot(self, xy: np.ndarray, lo: float = 0.0, hi: float = np.inf) -> tuple[float, float]:
+        """Distance (m) to the nearest point of the path between ``lo`` and ``hi`` metres
+        along it, and how far along the path (m) that point lies."""
+        a, d = self.path[:-1], np.diff(self.path, axis=0)
+        length = np.maximum(self._lengths, 1e-12)
+        t = np.clip(((xy - a) * d).sum(1) / length**2, 0.0, 1.0)
+        t = np.clip(t, (lo - self._arc[:-1]) / length, (hi - self._arc[:-1]) / length)
+        dist = np.hypot(*(a + t[:, None] * d - xy).T)
+        dist = np.where((self._arc[:-1] <= hi) & (self._arc[1:] >= lo), dist, np.inf)
+        i = int(np.argmin(dist))
+        return float(dist[i]), float(self._arc[i] + t[i] * self._lengths[i])
+
     def command(self, pose: np.ndarray) -> tuple[float, float]:
+        """(linear m/s, angular rad/s) towards the lookahead point."""
         cfg = self.config
         xy = np.asarray(pose[:2], float)
         end = self.path[-1]
@@ -40,22 +105,40 @@ class PathFollower:
         if to_end < cfg.arrival_tolerance:
             self.done = True
             return 0.0, 0.0
-        # advance past segments whose end is behind us or within the lookahead
+        # advance past segments whose end is behind us or within the lookahead (the corner
+        # reach for a sharp vertex)
         while self.progress < len(self.path) - 2:
             a, b = self.path[self.progress], self.path[self.progress + 1]
             seg = b - a
             t = np.dot(xy - a, seg) / max(np.dot(seg, seg), 1e-12)
-            if t < 1.0 and np.hypot(*(b - xy)) > cfg.lookahead:
+            reach = cfg.corner_reach if self._sharp[self.progress + 1] else cfg.lookahead
+            if t < 1.0 and np.hypot(*(b - xy)) > reach:
                 break
             self.progress += 1
-        target = self._lookahead_point(xy)
+        target, along = self._lookahead_point(xy)
+        speed = cfg.cruise_speed * min(1.0, to_end / cfg.slow_down_distance + 0.3)
+        if self._braking:
+            # the stretch of path the robot is following, from behind the segment it is on to a
+            # braking distance past the target (not another part that happens to pass close
+            # by), and how far from it the robot plans to stay: the margin less the buffer, or
+            # where it already is (then it may come back, not go further out)
+            start = max(0.0, self._arc[self.progress] - cfg.lookahead - self._reach)
+            band = self._section(start, along + self._reach)
+            dist, foot = self._foot(xy, start, along)
+            radius = max(cfg.max_deviation - cfg.deviation_buffer, dist)
+            target = self._chord_in_margin(xy, target, (foot, along), band, radius)
+            speed = min(speed, self._corner_cap(xy, radius), self._heading_cap(pose, band, radius))
         err = heading_error(pose, target)
         angular = float(np.clip(cfg.turn_gain * err, -cfg.max_turn_rate, cfg.max_turn_rate))
-        speed = cfg.cruise_speed * min(1.0, to_end / cfg.slow_down_distance + 0.3)
-        linear = speed * max(0.0, np.cos(err)) ** 3
+        linear = speed * max(0.0, np.cos(err)) ** cfg.heading_exponent
+        # the robot's speed when this command starts: at least what it was told to do, and
+        # no slower than braking at max_decel since the last command could have made it
+        decayed = self._speed - cfg.max_decel * cfg.response_time
+        self._speed = max(float(linear), decayed)
         return float(linear), angular
 
-    def _lookahead_point(self, xy: np.ndarray) -> np.ndarray:
+    def _lookahead_point(self, xy: np.ndarray) -> tuple[np.ndarray, float]:
+        """The target point and its distance (m) along the path from the start."""
         for k in range(self.progress, len(self.path) - 1):
             a, b = self.path[k], self.path[k + 1]
             if np.hypot(*(b - xy)) >= self.config.lookahead:
@@ -68,9 +151,140 @@ class PathFollower:
                 if qa > 0 and disc >= 0:
                     t = (-qb + np.sqrt(disc)) / (2 * qa)
                     if 0.0 <= t <= 1.0:
-                        return a + t * d
-                return b
-        return self.path[-1]
+                        return a + t * d, self._arc[k] + t * self._lengths[k]
+                return b, self._arc[k + 1]
+            if self._sharp[k + 1]:  # wait at a sharp vertex until within the corner reach
+                return b, self._arc[k + 1]
+        return self.path[-1], self._arc[-1]
+
+    def _chord_in_margin(
+        self,
+        xy: np.ndarray,
+        target: np.ndarray,
+        span: tuple[float, float],
+        band: np.ndarray,
+        radius: float,
+    ) -> np.ndarray:
+        """The target, or a nearer point of the path if the straight line to it goes further
+        than ``radius`` from ``band``: on a curve of many shallow vertices, driving at a
+        target across the curve would cut it (and the heading cap would then hold the robot
+        at the margin's edge). ``span``: how far along the path the robot's nearest point
+        (within ``radius``, so the line to it is clear) and the target lie."""
+
+        def clear(p: np.ndarray) -> bool:
+            dist = float(np.hypot(*(p - xy)))
+            return dist < 1e-9 or _ray_exit(band, xy, (p - xy) / dist, radius, dist) >= dist
+
+        if clear(target):
+            return target
+        lo, hi = span
+        for _ in range(8):
+            mid = (lo + hi) / 2
+            lo, hi = (mid, hi) if clear(self._point_at(mid)) else (lo, mid)
+        return self._point_at(lo)
+
+    def _section(self, lo: float, hi: float) -> np.ndarray:
+        """The path between ``lo`` and ``hi`` metres along it, as a polyline."""
+        lo, hi = max(lo, 0.0), min(hi, self._arc[-1])
+        inner = (self._arc > lo) & (self._arc < hi)
+        return np.vstack([self._point_at(lo)[None], self.path[inner], self._point_at(hi)[None]])
+
+    def _point_at(self, along: float) -> np.ndarray:
+        """The point of the path ``along`` metres from its start."""
+        k = int(np.clip(np.searchsorted(self._arc, along, side="right") - 1, 0, len(self.path) - 2))
+        t = (along - self._arc[k]) / max(self._lengths[k], 1e-12)
+        return self.path[k] + np.clip(t, 0.0, 1.0) * (self.path[k + 1] - self.path[k])
+
+    def _corner_cap(self, xy: np.ndarray, radius: float) -> float:
+        """Speed (m/s) from which the robot can stop no further past each sharp vertex ahead
+        than its allowance: the planned deviation over the sine of the turn (capped at 90°),
+        the overshoot along the incoming leg that stays in the margin."""
+        k = self.progress
+        a, b = self.path[k], self.path[k + 1]
+        seg = b - a
+        t = np.clip(np.dot(xy - a, seg) / max(np.dot(seg, seg), 1e-12), 0.0, 1.0)
+        along = (1.0 - t) * self._lengths[k]  # path distance to vertex k + 1
+        cap = np.inf
+        for j in range(k + 1, len(self.path) - 1):
+            if along > self._reach:
+                break  # this vertex and those after it cannot limit the cruise speed
+            if self._sharp[j]:
+                allowance = radius / np.sin(min(self._turn[j], np.pi / 2))
+                cap = min(cap, self._braking_speed(along + allowance))
+            along += self._lengths[j]
+        return float(cap)
+
+    def _heading_cap(self, pose: np.ndarray, band: np.ndarray, radius: float) -> float:
+        """Speed (m/s) from which the robot can stop straight ahead before it goes further
+        than ``radius`` from ``band``: this covers the turn towards the path at its start and
+        the overshoot past a vertex."""
+        xy = np.asarray(pose[:2], float)
+        heading = np.array([np.cos(pose[2]), np.sin(pose[2])])
+        s = _ray_exit(band, xy, heading, radius, self._reach)
+        return self._braking_speed(s)
+
+    def _braking_speed(self, distance: float) -> float:
+        """The highest speed (m/s) v that, commanded for ``response_time`` T and then braked
+        at ``max_decel`` a, stops within ``distance`` metres: v T + v² / (2 a) = distance; if
+        the robot is faster (u > v), it covers about (u + v) T / 2 while it slows down."""
+        a, delay, u = self.config.max_decel, self.config.response_time, self._speed
+        distance = max(distance, 0.0)
+        v = a * (np.sqrt(delay**2 + 2 * distance / a) - delay)
+        if v < u:
+            v = a * (np.sqrt(max(delay**2 / 4 + (2 * distance - u * delay) / a, 0.0)) - delay / 2)
+        return float(max(v, 0.0))
+
+
+def _ray_exit(
+    path: np.ndarray, origin: np.ndarray, direction: np.ndarray, radius: float, reach: float
+) -> float:
+    """Distance along the ray from ``origin`` (unit ``direction``) at which it first leaves
+    the points within ``radius`` of the polyline, or ``reach`` if it stays inside that far.
+    Each segment's capsule (convex) meets the ray in one interval: the union of those of its
+    rectangle and its two end discs."""
+    a, b = path[:-1], path[1:]
+    lo, hi = np.full(len(a), np.inf), np.full(len(a), -np.inf)
+    for c in (a, b):  # end discs: |origin + s direction - c| <= radius
+        f = origin - c
+        half = f @ direction
+        disc = half**2 - ((f * f).sum(1) - radius**2)
+        ok = disc >= 0
+        root = np.sqrt(np.maximum(disc, 0.0))
+        lo = np.where(ok, np.minimum(lo, -half - root), lo)
+        hi = np.where(ok, np.maximum(hi, -half + root), hi)
+    seg = b - a
+    length = np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-12)
+    u = seg / length[:, None]
+    n = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    f = origin - a
+    along_lo, along_hi = _slab((f * u).sum(1), u @ direction, 0.0, length)
+    across_lo, across_hi = _slab((f * n).sum(1), n @ direction, -radius, radius)
+    r_lo, r_hi = np.maximum(along_lo, across_lo), np.minimum(along_hi, across_hi)
+    rect = (r_lo <= r_hi) & (np.hypot(seg[:, 0], seg[:, 1]) > 1e-9)  # skip repeated points
+    lo = np.where(rect, np.minimum(lo, r_lo), lo)
+    hi = np.where(rect, np.maximum(hi, r_hi), hi)
+    s = 0.0  # grow the covered stretch [0, s] by every interval that overlaps it
+    while s < reach:
+        grow = (lo <= s + 1e-9) & (hi > s + 1e-9)
+        if not grow.any():
+            return s
+        s = float(hi[grow].max())
+    return reach
+
+
+def _slab(
+    x0: np.ndarray, rate: np.ndarray, x_min: float | np.ndarray, x_max: float | np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ray parameters s (lower, upper bounds) where x0 + s rate lies in [x_min, x_max]."""
+    moving = np.abs(rate) > 1e-12
+    safe = np.where(moving, rate, 1.0)
+    s1, s2 = (x_min - x0) / safe, (x_max - x0) / safe
+    inside = (x0 >= x_min) & (x0 <= x_max)
+    still_lo = np.where(inside, -np.inf, np.inf)
+    return (
+        np.where(moving, np.minimum(s1, s2), still_lo),
+        np.where(moving, np.maximum(s1, s2), -still_lo),
+    )
 
 
 def heading_error(pose: np.ndarray, target_xy: np.ndarray) -> float:

@@ -18,6 +18,7 @@ method is compared in the same loop:
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, replace
@@ -88,6 +89,10 @@ class LoopConfig:
     face_gain: float = 2.5  # turn rate per radian of heading error, as a share of the maximum
     max_failures: int = 30  # consecutive failed plans, with nothing to follow, end as stuck
     max_idle_passes: int = 8  # loop passes without simulated time passing before it waits
+    preplan_distance_m: float = 0.7  # this close to its goal, the cycle plans from the goal
+    escape_arrival_m: float = 0.02  # an escape path out of the margin is followed this close
+    escape_lookahead_m: float = 0.15
+    moving_speed: float = 0.05  # m/s: slower, the robot counts as at rest when it switches
 
     def __post_init__(self) -> None:
         if self.kind not in LOOPS:
@@ -165,6 +170,7 @@ class _Pending:
     reason: str
     compute_s: float
     charged_s: float
+    for_arrival: bool = False  # planned from the goal, for when the robot gets there
 
 
 class EpisodeRunner:
@@ -204,8 +210,11 @@ class EpisodeRunner:
         self.debt = 0.0  # charged compute not yet turned into whole control steps
         self.current: Plan | None = None  # the plan being followed
         self.follower: PathFollower | None = None
+        self.last_rest: np.ndarray | None = None  # the rest of the last path left
         self.looking: Plan | None = None  # a plan whose face point the robot turns to
         self.pending: _Pending | None = None
+        self.next_plan: Plan | None = None  # planned from the goal, used on arrival
+        self._next_record: dict | None = None
         self.reason = "start"  # why the next cycle happens
         self.failures = 0
         self.max_deviation = 0.0
@@ -273,16 +282,57 @@ class EpisodeRunner:
         """Start following ``plan`` (an escape path precisely, to leave the margin)."""
         follower = self.cfg.follower
         if plan.status == "escape":
-            follower = replace(follower, arrival_tolerance=0.02, lookahead=0.15)
+            loop = self.cfg.loop
+            follower = replace(
+                follower,
+                arrival_tolerance=loop.escape_arrival_m,
+                lookahead=loop.escape_lookahead_m,
+            )
         self.current, self.looking = plan, None
+        self.next_plan = self._next_record = None
         self.follower = PathFollower(plan.path, follower)
         self.env.overlays["goal"] = plan.goal
         self.failures = 0
 
+    def from_here(self, plan: Plan) -> Plan | None:
+        """The plan, starting where the robot is now rather than where it was planned from
+        (planning took time, or it was planned from the goal ahead); None if the planner
+        rejects every joined path.
+
+        A moving robot cannot turn onto a path that leaves at an angle without leaving it:
+        it needs its stopping distance first. Such a path is first tried behind a lead-in as
+        long as that distance, along the path the robot was following (else straight along
+        its heading); the follower then brakes at the lead-in's end and turns there."""
+        pose = self.env.robot.pose
+        here = pose[None, :2]
+        if len(plan.path) < 2:  # turn in place: here
+            return replace(plan, path=here.copy(), goal=pose[:2].copy())
+        tries = [here]
+        speed, cfg = self.env.robot.speed, self.cfg.follower
+        turn = abs(heading_error(np.array([0.0, 0.0, pose[2]]), plan.path[1] - pose[:2]))
+        if speed >= self.cfg.loop.moving_speed and turn > np.radians(cfg.corner_angle_deg):
+            stop = speed * cfg.response_time + speed**2 / (2 * cfg.max_decel) + 0.05
+            heading = np.array([np.cos(pose[2]), np.sin(pose[2])])
+            tries.insert(0, np.stack([pose[:2], pose[:2] + stop * heading]))
+            if self.last_rest is not None:
+                rest = np.vstack([here, self.last_rest[1:]])
+                tries.insert(0, polyline_prefix(rest, stop))
+        for lead in tries:
+            joined = replace(plan, path=np.vstack([lead, plan.path[1:]]))
+            if self.planner.still_valid(self.env.map, pose, joined):
+                return joined
+        return None
+
     def drop(self, reason: str) -> None:
         """Stop following the current plan."""
+        self.remember_rest()
         self.current = self.follower = None
         self.reason = reason
+
+    def remember_rest(self) -> None:
+        """Keep the rest of the path being left: a robot still moving brakes along it."""
+        if self.follower is not None:
+            self.last_rest = rest_of_path(self.follower, self.env.robot.pose[:2])
 
     def path_still_valid(self) -> bool:
         """The planner accepts the rest of the current path, from the point of the path
@@ -335,45 +385,117 @@ class EpisodeRunner:
         return idle and now > self.last_request_s + _EPS
 
     def _request(self) -> None:
-        """One cycle: check the path being followed, plan, and put the plan in flight."""
+        """One cycle: check the path being followed, plan, and put the plan in flight. Close
+        to its goal, the robot plans from the goal, so that the next plan is ready when it
+        arrives."""
         now = self.env.sim_time
         pose = self.env.robot.pose
         t0 = time.perf_counter()
         if self.current is not None and not self.path_still_valid():
-            self.drop("path_invalid")
-        plan = self.planner.plan(self.env.map, pose, None)
+            if not self.keep_clear_part():
+                self.drop("path_invalid")
+            self.reason = "path_invalid"
+            self.next_plan = self._next_record = None
+        arrival = self._arrival_pose()
+        plan = self.planner.plan(self.env.map, pose if arrival is None else arrival, None)
         compute = time.perf_counter() - t0
         charged, steps = self.charge(compute)
-        self.pending = _Pending(plan, now + steps * self.dt, now, self.reason, compute, charged)
+        self.pending = _Pending(
+            plan,
+            now + steps * self.dt,
+            now,
+            "preplan" if arrival is not None else self.reason,
+            compute,
+            charged,
+            arrival is not None,
+        )
         self.next_cycle_s = now + self.cfg.loop.replan_period_s
         self.last_request_s = now
         self.reason = "period"
         self.show_frontiers(plan)
 
+    def keep_clear_part(self) -> bool:
+        """The current path became blocked: keep driving its clear first part while the new
+        plan is computed, when that part is longer than the robot's stopping distance (found
+        by bisection with the planner's own check); False when it is too short."""
+        pose = self.env.robot.pose
+        rest = rest_of_path(self.follower, pose[:2])
+        lo, hi = 0.0, float(np.hypot(*np.diff(rest, axis=0).T).sum())
+        for _ in range(7):
+            mid = (lo + hi) / 2
+            probe = replace(self.current, path=polyline_prefix(rest, mid))
+            lo, hi = (mid, hi) if self.planner.still_valid(self.env.map, pose, probe) else (lo, mid)
+        cfg, speed = self.cfg.follower, self.env.robot.speed
+        stop = speed * cfg.response_time + speed**2 / (2 * cfg.max_decel)
+        keep = lo - cfg.arrival_tolerance
+        if keep < stop + cfg.arrival_tolerance:
+            return False
+        part = polyline_prefix(rest, keep)
+        self.current = replace(self.current, path=part, goal=part[-1], look_on_arrival=False)
+        self.follower = PathFollower(part, self.cfg.follower)
+        return True
+
+    def _arrival_pose(self) -> np.ndarray | None:
+        """Where the robot will stand at the end of its path, once it is close to it (and
+        has no plan for then yet): None otherwise."""
+        plan, follower = self.current, self.follower
+        if plan is None or plan.status == "escape" or plan.look_on_arrival:
+            return None
+        if self.next_plan is not None or len(plan.path) < 2:
+            return None
+        rest = rest_of_path(follower, self.env.robot.pose[:2])
+        if np.hypot(*np.diff(rest, axis=0).T).sum() > self.cfg.loop.preplan_distance_m:
+            return None
+        a, b = plan.path[-2], plan.path[-1]
+        return np.array([b[0], b[1], np.arctan2(b[1] - a[1], b[0] - a[0])])
+
     def _receive(self, pending: _Pending) -> None:
-        """A plan became usable: switch to it, keep the current one, or count a failure."""
+        """A plan became usable: switch to it, keep the current one, keep it for the arrival,
+        or count a failure."""
         plan, self.pending = pending.plan, None
         busy = self.current is not None or self.looking is not None
+        if pending.for_arrival and (plan.status == "no_frontiers" or (busy and plan.followable)):
+            # kept for the arrival (nothing left, as seen from the goal, is not the end)
+            self._record(pending, adopted=False)
+            if plan.followable:
+                self.next_plan, self._next_record = plan, self.rec.plans[-1]
+            return
         adopted = False
         if plan.status == "no_frontiers":
             self.end_reason = "frontiers exhausted"
-        elif not plan.followable:
-            if not busy:
-                self.failures += 1
-                self.reason = plan.status
-                if self.failures >= self.cfg.loop.max_failures:
-                    self.end_reason = f"stuck ({plan.status})"
-        elif not busy or plan.status == "escape" or self._clearly_better(plan):
-            self.follow(plan)
-            adopted = True
+        elif plan.followable and (
+            not busy or plan.status == "escape" or self._clearly_better(plan)
+        ):
+            if plan.status == "escape":  # out of the margin from where the robot is now
+                joined = replace(plan, path=np.vstack([self.env.robot.pose[:2], plan.path[1:]]))
+            else:
+                joined = self.from_here(plan)
+            if joined is not None:
+                self.remember_rest()
+                self.follow(joined)
+                adopted = True
+            elif not busy:
+                self._failed("no_path")
+        elif not plan.followable and not busy:
+            self._failed(plan.status)
+        self._record(pending, adopted)
+
+    def _record(self, pending: _Pending, adopted: bool) -> None:
         self.rec.plan(
             pending.requested_s,
             pending.compute_s,
             pending.charged_s,
-            plan.status,
+            pending.plan.status,
             pending.reason,
             adopted,
         )
+
+    def _failed(self, status: str) -> None:
+        """A plan the robot, which has nothing to follow, cannot use."""
+        self.failures += 1
+        self.reason = status
+        if self.failures >= self.cfg.loop.max_failures:
+            self.end_reason = f"stuck ({status})"
 
     def _clearly_better(self, plan: Plan) -> bool:
         """Switch goals only when the current goal is no longer wanted or the new one is worth
@@ -391,6 +513,19 @@ class EpisodeRunner:
             return True
         return plan.utility > (1.0 + self.cfg.loop.switch_margin) * max(now_worth)
 
+    def use_next_plan(self) -> bool:
+        """On arrival: switch to the plan made from the goal, if it is still good."""
+        plan, record = self.next_plan, self._next_record
+        self.next_plan = self._next_record = None
+        if plan is None:
+            return False
+        joined = self.from_here(plan)
+        if joined is None:
+            return False
+        self.follow(joined)
+        record["adopted"] = True
+        return True
+
     def _act(self) -> None:
         """One control step: turn to look, follow the path, or stand still."""
         if self.looking is not None:
@@ -405,6 +540,8 @@ class EpisodeRunner:
                 self.drop("arrived")
                 if plan.look_on_arrival and plan.face is not None:
                     self.looking = plan
+                else:
+                    self.use_next_plan()
                 return
             self.advance(linear, angular)
             return
@@ -523,6 +660,19 @@ def rest_of_path(follower: PathFollower, xy: np.ndarray) -> np.ndarray:
     seg = b - a
     t = float(np.clip(np.dot(xy - a, seg) / max(np.dot(seg, seg), 1e-12), 0.0, 1.0))
     return np.vstack([a + t * seg, path[k + 1 :]])
+
+
+def polyline_prefix(path: np.ndarray, length: float) -> np.ndarray:
+    """The first ``length`` metres of a polyline (all of it if shorter)."""
+    out = [path[0]]
+    for a, b in itertools.pairwise(path):
+        seg = float(np.hypot(*(b - a)))
+        if seg >= length:
+            out.append(a + (b - a) * (length / max(seg, 1e-12)))
+            break
+        out.append(b)
+        length -= seg
+    return np.array(out)
 
 
 def obstacle_rectangles(house: House, robot: RobotConfig) -> tuple[np.ndarray, np.ndarray]:
