@@ -80,8 +80,8 @@ class LoopConfig:
     """
 
     kind: str = "receding_horizon"
-    replan_period_s: float = 0.5  # receding horizon: simulated seconds between cycles
-    switch_margin: float = 0.2  # a new goal must be worth (1 + margin) x the current one
+    replan_period_s: float = 1.0  # receding horizon: simulated seconds between cycles
+    switch_margin: float = 0.5  # a new goal must be worth (1 + margin) x the current one
     same_goal_m: float = 0.5  # goals closer than this are the same goal
     check_period_s: float = 0.5  # stop_and_plan: how often the path and goal are re-checked
     initial_spin: bool = True  # turn a full circle before the first plan, as explorers do
