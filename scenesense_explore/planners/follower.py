@@ -7,13 +7,28 @@ corner, as it did beside a wardrobe when a 0.38 m first leg was shorter than the
 it is pulled back along the path while the straight line to it would leave the margin (a
 curve of shallow vertices), and the speed is capped so that the robot can always brake to a
 stop inside the margin, both before each sharp vertex and along its current heading.
+
+Turning in place counts as a stop, so in a turn the follower keeps the robot rolling at
+``roll_speed`` (a turning radius of ``roll_speed / max_turn_rate``, 0.1 m at 0.15 m/s)
+instead of letting the speed fall to nothing, wherever a rollout of its own commands on a
+model of the robot says that it keeps rolling inside the margin until the turn is over: at
+0.15 m/s through vertices of up to about 135°. Elsewhere it slows down and turns in place as
+before, also at first on a path that leaves a robot at rest more than about 60° off its
+heading (rolling at once would end too far off the path's first leg).
 """
 
 from __future__ import annotations
 
+import copy
+import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+
+_SUBSTEPS = 5  # integration steps per control period in the rolling rollout
+_SETTLE_STEPS = 5  # control periods without the floor after which a rolling turn is over
+_ALIGNED = 0.1  # rad: a heading error this small ends a rolling turn too
 
 
 @dataclass(frozen=True)
@@ -48,6 +63,30 @@ class FollowerConfig:
     deviation_buffer: float = 0.005
     # False: the plain pure pursuit of old (cuts corners; no braking caps), for comparison.
     corner_braking: bool = True
+    # Rolling speed (m/s) in turns: the linear command is raised to it (where the capped
+    # speed allows it) when the speed law would go slower and a rollout says that the robot
+    # keeps rolling inside the margin until the turn is over; above the 0.1 m/s under which
+    # the robot counts as stopped. 0: never (turn in place, as before).
+    roll_speed: float = 0.15
+    # Seconds (s) between two commands: the robot's speed and turn rate are estimated from
+    # how far it moved since the last one.
+    control_period: float = 0.1
+    # The robot's acceleration limits, linear (m/s²) and angular (rad/s²), for the rollout.
+    max_accel: float = 2.0
+    max_turn_accel: float = 4.0
+    # Longest rollout (s) of a rolling turn; one that has not ended by then is refused.
+    roll_horizon: float = 3.0
+
+
+class _Steer(NamedTuple):
+    """One command of the speed law, before any rolling floor."""
+
+    linear: float  # m/s
+    angular: float  # rad/s
+    err: float  # rad: heading error to the target
+    floor: float  # m/s: the rolling speed, where the capped speed allows it (else 0)
+    start: float  # m along the path where the stretch being followed begins
+    radius: float  # m: how far from that stretch the robot plans to stay
 
 
 class PathFollower:
@@ -59,6 +98,8 @@ class PathFollower:
         self.progress = 0  # index of the segment being followed
         self.done = len(self.path) < 2
         self._speed = 0.0  # estimate of the robot's speed (m/s), from the commands given
+        # the pose at the last command and that command (linear m/s, angular rad/s)
+        self._last: tuple[np.ndarray, float, float] | None = None
         seg = np.diff(self.path, axis=0)
         self._lengths = np.hypot(seg[:, 0], seg[:, 1])
         self._arc = np.concatenate([[0.0], np.cumsum(self._lengths)])  # m to each vertex
@@ -98,13 +139,25 @@ class PathFollower:
 
     def command(self, pose: np.ndarray) -> tuple[float, float]:
         """(linear m/s, angular rad/s) towards the lookahead point."""
+        state = self._velocity(pose)
+        steer = self._steer(pose)
+        if steer is None:
+            return 0.0, 0.0
+        linear = steer.linear
+        if steer.floor > linear and state is not None and self._rolls(pose, state, steer):
+            linear = steer.floor
+        self._note(pose, linear, steer.angular)
+        return linear, steer.angular
+
+    def _steer(self, pose: np.ndarray) -> _Steer | None:
+        """The speed law's command at ``pose``, or None (and ``done``) on arrival."""
         cfg = self.config
         xy = np.asarray(pose[:2], float)
         end = self.path[-1]
         to_end = float(np.hypot(*(end - xy)))
         if to_end < cfg.arrival_tolerance:
             self.done = True
-            return 0.0, 0.0
+            return None
         # advance past segments whose end is behind us or within the lookahead (the corner
         # reach for a sharp vertex)
         while self.progress < len(self.path) - 2:
@@ -117,6 +170,7 @@ class PathFollower:
             self.progress += 1
         target, along = self._lookahead_point(xy)
         speed = cfg.cruise_speed * min(1.0, to_end / cfg.slow_down_distance + 0.3)
+        start, radius = 0.0, np.inf
         if self._braking:
             # the stretch of path the robot is following, from behind the segment it is on to a
             # braking distance past the target (not another part that happens to pass close
@@ -131,11 +185,90 @@ class PathFollower:
         err = heading_error(pose, target)
         angular = float(np.clip(cfg.turn_gain * err, -cfg.max_turn_rate, cfg.max_turn_rate))
         linear = speed * max(0.0, np.cos(err)) ** cfg.heading_exponent
+        floor = cfg.roll_speed if self._braking and speed >= cfg.roll_speed else 0.0
+        return _Steer(float(linear), angular, err, float(floor), start, float(radius))
+
+    def _note(self, pose: np.ndarray, linear: float, angular: float) -> None:
+        """Remember a command given at ``pose``."""
         # the robot's speed when this command starts: at least what it was told to do, and
         # no slower than braking at max_decel since the last command could have made it
+        cfg = self.config
         decayed = self._speed - cfg.max_decel * cfg.response_time
         self._speed = max(float(linear), decayed)
-        return float(linear), angular
+        self._last = (np.array(pose[:3], dtype=float), float(linear), float(angular))
+
+    def _velocity(self, pose: np.ndarray) -> tuple[float, float] | None:
+        """The robot's (linear m/s, angular rad/s) velocity now, or None at the first command:
+        its mean over the control period since the last command, moved half a period's
+        acceleration towards that command (exact while it accelerates steadily)."""
+        if self._last is None:
+            return None
+        cfg = self.config
+        prev, linear, angular = self._last
+        period = cfg.control_period
+        v = float(np.hypot(*(np.asarray(pose[:2], float) - prev[:2]))) / period
+        w = ((float(pose[2]) - prev[2] + np.pi) % (2 * np.pi) - np.pi) / period
+        half = period / 2
+        return _towards(v, linear, cfg.max_accel * half), _towards(
+            w, angular, cfg.max_turn_accel * half
+        )
+
+    def _rolls(self, pose: np.ndarray, state: tuple[float, float], steer: _Steer) -> bool:
+        """Whether the robot, rolling on from ``pose`` at velocity ``state``, stays within
+        ``steer.radius`` of the path until its turn is over: a rollout of this follower's own
+        commands, raised to the rolling floor wherever they fall below it, on a model of the
+        robot (its acceleration limits, and a velocity that lags its command by the response
+        time beyond the control period). The turn is over once the speed law has not needed
+        the floor (or the heading error has been small) for a while. Refused: a rollout that
+        reaches further out, one in which a cap would stop the robot in the turn anyway (at
+        the margin's edge: rolling would only move the stop there), and one still turning at
+        ``roll_horizon``."""
+        cfg = self.config
+        sim = copy.copy(self)
+        x, y, yaw = (float(c) for c in pose[:3])
+        v, w = state
+        vx, vy = v * math.cos(yaw), v * math.sin(yaw)
+        v_cmd, w_cmd = v, w  # the robot's command after its acceleration limits
+        dt = cfg.control_period / _SUBSTEPS
+        lag = dt / (dt + max(cfg.response_time - cfg.control_period, 0.0))
+        dv, dw = cfg.max_accel * dt, cfg.max_turn_accel * dt
+        points = np.empty((_SUBSTEPS, 2))
+        quiet = 0
+        for _ in range(round(cfg.roll_horizon / cfg.control_period)):
+            here = np.array([x, y, yaw])
+            s = sim._steer(here)
+            if s is None:
+                return True
+            if s.linear >= cfg.roll_speed or abs(s.err) < _ALIGNED:
+                quiet += 1  # the turn is over
+                if quiet > _SETTLE_STEPS:
+                    return True
+            elif s.floor < cfg.roll_speed:
+                return False  # a cap would slow the robot down in the turn after all
+            else:
+                quiet = 0
+            linear = max(s.linear, s.floor)
+            sim._note(here, linear, s.angular)
+            for k in range(_SUBSTEPS):
+                v_cmd += min(max(linear - v_cmd, -dv), dv)
+                w_cmd += min(max(s.angular - w_cmd, -dw), dw)
+                vx += (v_cmd * math.cos(yaw) - vx) * lag
+                vy += (v_cmd * math.sin(yaw) - vy) * lag
+                w += (w_cmd - w) * lag
+                x, y, yaw = x + vx * dt, y + vy * dt, yaw + w * dt
+                points[k] = x, y
+            if self._distance_from(points, steer.start).max() > steer.radius:
+                return False
+        return False
+
+    def _distance_from(self, points: np.ndarray, lo: float) -> np.ndarray:
+        """Distance (m) from each of ``points`` to the path from ``lo`` metres along it on."""
+        a, d = self.path[:-1], np.diff(self.path, axis=0)
+        length = np.maximum(self._lengths, 1e-12)
+        t = np.clip(((points[:, None, :] - a) * d).sum(-1) / length**2, 0.0, 1.0)
+        t = np.maximum(t, (lo - self._arc[:-1]) / length)
+        dist = np.hypot(*np.moveaxis(a + t[..., None] * d - points[:, None, :], -1, 0))
+        return np.where(self._arc[1:] >= lo, dist, np.inf).min(axis=1)
 
     def _lookahead_point(self, xy: np.ndarray) -> tuple[np.ndarray, float]:
         """The target point and its distance (m) along the path from the start."""
@@ -285,6 +418,11 @@ def _slab(
         np.where(moving, np.minimum(s1, s2), still_lo),
         np.where(moving, np.maximum(s1, s2), -still_lo),
     )
+
+
+def _towards(value: float, goal: float, step: float) -> float:
+    """``value`` moved towards ``goal`` by at most ``step``."""
+    return value + min(max(goal - value, -step), step)
 
 
 def heading_error(pose: np.ndarray, target_xy: np.ndarray) -> float:

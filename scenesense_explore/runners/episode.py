@@ -581,10 +581,7 @@ class EpisodeRunner:
         failure (standing one step: a stop, not a pause). False when the episode ends."""
         plan = self.planner.plan(self.env.map, self.env.robot.pose, None)
         charged, steps = self.charge(plan.compute_s)
-        self.rec.plan(
-            self.info["sim_time_s"], plan.compute_s, charged, plan.status, self.reason,
-            plan.followable,
-        )  # fmt: skip
+        self.rec.plan(self.info["sim_time_s"], plan.compute_s, charged, plan.status, self.reason)
         self.show_frontiers(plan)
         for _ in range(steps):
             if self.done:
@@ -593,6 +590,8 @@ class EpisodeRunner:
         if self.done:
             return False
         if plan.followable:
+            if plan.status == "ok":  # a robot still rolling needs its lead-in too
+                plan = self.from_here(plan) or plan
             self.follow(plan)
             self.reason = "escape" if plan.status == "escape" else self.reason
             return True
