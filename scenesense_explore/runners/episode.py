@@ -510,7 +510,12 @@ class EpisodeRunner:
             c.utility for c in plan.candidates if np.hypot(*(c.goal - current.goal)) < near
         ]
         if not now_worth:
-            return True
+            # not among this cycle's goals; a planner that can tell whether its goal is still
+            # open (the frontier explorer's goals move as their frontier shrinks) keeps it
+            goal_open = getattr(self.planner, "goal_still_open", None)
+            if goal_open is None or not goal_open(self.env.map, current):
+                return True
+            now_worth = [current.utility]
         return plan.utility > (1.0 + self.cfg.loop.switch_margin) * max(now_worth)
 
     def use_next_plan(self) -> bool:
