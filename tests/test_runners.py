@@ -109,7 +109,9 @@ class ScriptedPlanner:
 def scripted_episode(room, script, margin=0.2, time_limit_s=2.6):
     cfg = EpisodeConfig(
         latency=LatencyModel("zero"),
-        loop=LoopConfig(replan_period_s=0.5, switch_margin=margin, initial_spin=False),
+        loop=LoopConfig(
+            kind="receding_horizon", replan_period_s=0.5, switch_margin=margin, initial_spin=False
+        ),
         time_limit_s=time_limit_s,
     )
     planner = ScriptedPlanner(script)
@@ -155,7 +157,7 @@ def test_a_goal_no_longer_wanted_is_dropped(closed_room):
 def test_planning_latency_delays_the_plan_but_does_not_freeze_the_robot(closed_room):
     cfg = EpisodeConfig(
         latency=LatencyModel("fixed", 0.3),
-        loop=LoopConfig(replan_period_s=0.5, initial_spin=False),
+        loop=LoopConfig(kind="receding_horizon", replan_period_s=0.5, initial_spin=False),
         time_limit_s=2.5,  # the robot has not reached A yet
     )
     planner = ScriptedPlanner(lambda call: (A, 1.0, [Candidate(A, 1.0)]))

@@ -5,14 +5,14 @@ simulated time by a latency model, so a slow computer costs the robot time.
 Two loops share the env, the path follower, the metrics and the latency accounting, so every
 method is compared in the same loop:
 
-* ``receding_horizon`` (the default): every ``replan_period_s`` of simulated time the planner
+* ``stop_and_plan`` (the default: measured, it stops less, see ``LoopConfig``): plan, wait
+  for the computer, drive to the goal, turn to face it, plan again.
+* ``receding_horizon``: every ``replan_period_s`` of simulated time the planner
   plans again while the robot keeps following its current path; a plan requested at time t
   is usable at t + its latency. The robot switches to the new plan when its path is no
   longer valid, its goal is no longer wanted, or the new goal is worth ``1 + switch_margin``
   times the current one. It stands still only when it has nothing valid to follow, or when
   the planner asks it to turn in place to look at a goal.
-* ``stop_and_plan``: the loop of earlier releases, kept for one release so the change can be
-  measured: plan, wait for the computer, drive to the goal, turn to face it, plan again.
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ from scenesense_explore.planners import (
 from scenesense_explore.sensors import CameraConfig
 
 LATENCY_KINDS = ("zero", "measured", "fixed")
-LOOPS = ("receding_horizon", "stop_and_plan")
+LOOPS = ("stop_and_plan", "receding_horizon")  # the first is the default
 _EPS = 1e-9
 
 
@@ -75,11 +75,12 @@ class LatencyModel:
 class LoopConfig:
     """How the exploration loop cycles. Seconds, metres, degrees.
 
-    The receding-horizon defaults (period and margin) were chosen on validation houses; see
-    ``experiments/results/loop/``.
+    The receding-horizon period and margin were chosen on validation houses, where no setting
+    beat the stop-and-plan loop, which therefore stays the default (see
+    ``experiments/results/loop/`` and ``experiments/results/baselines/``).
     """
 
-    kind: str = "receding_horizon"
+    kind: str = LOOPS[0]
     replan_period_s: float = 1.0  # receding horizon: simulated seconds between cycles
     switch_margin: float = 0.5  # a new goal must be worth (1 + margin) x the current one
     same_goal_m: float = 0.5  # goals closer than this are the same goal
