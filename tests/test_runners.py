@@ -276,3 +276,31 @@ def test_path_helpers():
     np.testing.assert_allclose(polyline_prefix(path, 9.0), path)
     follower = PathFollower(path)
     np.testing.assert_allclose(rest_of_path(follower, np.array([0.3, 0.05])), [[0.3, 0], *path[1:]])
+
+
+class ToAThenB:
+    """Goal A; planned from (near) A, goal B."""
+
+    def plan(self, occ_map, pose, prior=None):
+        goal = np.array(B if np.hypot(*(np.asarray(pose[:2]) - A)) < 0.5 else A, float)
+        path = np.stack([np.asarray(pose[:2], float), goal])
+        return Plan("ok", path, utility=1.0, candidates=[Candidate(goal, 1.0)])
+
+    def still_valid(self, occ_map, pose, plan):
+        return True
+
+
+def test_the_next_plan_is_ready_on_arrival(closed_room):
+    cfg = EpisodeConfig(
+        latency=LatencyModel("fixed", 0.3),
+        loop=LoopConfig(kind="receding_horizon", replan_period_s=0.5, initial_spin=False),
+        time_limit_s=7.0,
+    )
+    result = run_episode(closed_room, cfg, planner=ToAThenB())
+    plans, m = result.recorder.plans, result.metrics
+    preplanned = [p for p in plans if p["reason"] == "preplan" and p["adopted"]]
+    assert len(preplanned) == 1, "the plan made from A is used when the robot gets there"
+    assert m["pauses"] == 1, "only the very first plan is waited for"
+    end = result.trajectory()[-1, 1:3]
+    a_to_b = np.hypot(*np.subtract(B, A))
+    assert np.hypot(*(end - np.array(B))) < a_to_b - 0.5, "the robot went on towards B"
