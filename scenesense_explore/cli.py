@@ -61,8 +61,8 @@ def cmd_house(args: argparse.Namespace) -> int:
 def _planner_overrides(args: argparse.Namespace) -> dict:
     """The frontier explorer settings given on the command line (unset flags leave the
     method's own)."""
-    ompl = {k: v for k, v in (("planner", args.ompl_planner), ("iterations", args.iterations))}
-    ompl = {k: v for k, v in ompl.items() if v is not None}
+    given = (("planner", args.ompl_planner), ("iterations", args.iterations))
+    ompl = {k: v for k, v in given if v is not None}
     settings: dict = {"ompl": ompl} if ompl else {}
     if args.goal_rule is not None:
         settings["goal_rule"] = args.goal_rule

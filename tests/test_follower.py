@@ -188,7 +188,7 @@ def lead_in_path(turn_deg: float, speed: float = 0.5) -> np.ndarray:
     leaves at ``turn_deg`` to its heading: a lead-in as long as its stopping distance plus
     0.05 m, then the path (1.5 m)."""
     cfg = FollowerConfig()
-    lead = speed * cfg.response_time + speed**2 / (2 * cfg.max_decel) + 0.05
+    lead = cfg.stopping_distance(speed) + 0.05
     return corner(lead, turn_deg)
 
 

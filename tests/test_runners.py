@@ -267,15 +267,15 @@ def test_follower_stays_within_the_margin_on_the_reproduced_corner_case():
 
 
 def test_path_helpers():
-    from scenesense_explore.planners import PathFollower
-    from scenesense_explore.runners.episode import polyline_prefix, rest_of_path
+    from scenesense_explore.planners import PathFollower, polyline_length, polyline_prefix
 
     path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]])
     np.testing.assert_allclose(polyline_prefix(path, 0.4), [[0, 0], [0.4, 0]])
     np.testing.assert_allclose(polyline_prefix(path, 1.5), [[0, 0], [1, 0], [1, 0.5]])
     np.testing.assert_allclose(polyline_prefix(path, 9.0), path)
     follower = PathFollower(path)
-    np.testing.assert_allclose(rest_of_path(follower, np.array([0.3, 0.05])), [[0.3, 0], *path[1:]])
+    np.testing.assert_allclose(follower.rest(np.array([0.3, 0.05])), [[0.3, 0], *path[1:]])
+    assert polyline_length(path) == pytest.approx(3.0)
 
 
 class ToAThenB:

@@ -83,19 +83,21 @@ class EpisodeRecorder:
             }
         )
 
+    def _dt(self) -> np.ndarray:
+        """Seconds each row adds: the time since the previous row."""
+        t = np.array(self.time_s)
+        return np.diff(t, prepend=t[0]) if len(t) else t
+
+    def _stops(self, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The stops' row ranges and durations (see ``stop_runs``)."""
+        threshold = self.stop_fraction * self.max_speed
+        spinning = np.array(self.spinning, dtype=bool)
+        return stop_runs(np.array(self.speed), dt, threshold, self.min_stop_s, spinning)
+
     def stopped(self) -> np.ndarray:
         """Per row: inside a stop (for pictures)."""
-        t = np.array(self.time_s)
-        dt = np.diff(t, prepend=t[0]) if len(t) else t
-        runs, _ = stop_runs(
-            np.array(self.speed),
-            dt,
-            self.stop_fraction * self.max_speed,
-            self.min_stop_s,
-            np.array(self.spinning, dtype=bool),
-        )
-        mask = np.zeros(len(t), dtype=bool)
-        for a, b in runs:
+        mask = np.zeros(len(self.time_s), dtype=bool)
+        for a, b in self._stops(self._dt())[0]:
             mask[a:b] = True
         return mask
 
@@ -106,7 +108,7 @@ class EpisodeRecorder:
         xy = np.array(self.positions)[:, :2] if self.positions else np.zeros((0, 2))
         steps = np.hypot(*np.diff(xy, axis=0).T) if len(xy) > 1 else np.zeros(0)
         distance = np.concatenate([[0.0], np.cumsum(steps)])
-        dt = np.diff(t, prepend=t[0]) if len(t) else t
+        dt = self._dt()
         out = {
             "coverage_final": float(cov[-1]) if len(cov) else 0.0,
             "floor_area_final_m2": self.floor_area_m2[-1] if self.floor_area_m2 else 0.0,
@@ -125,15 +127,7 @@ class EpisodeRecorder:
                 "pauses": len(pauses),
                 "pause_time_s": float(sum(durations)),
                 "longest_pause_s": float(max(durations, default=0.0)),
-                **_stop_figures(
-                    stop_durations(
-                        np.array(self.speed),
-                        dt,
-                        self.stop_fraction * self.max_speed,
-                        self.min_stop_s,
-                        np.array(self.spinning, dtype=bool),
-                    )
-                ),
+                **_stop_figures(self._stops(dt)[1]),
                 **self._clearance(xy, dt),
                 "stop_and_go": stop_and_go(
                     np.array(self.speed), self.stop_fraction * self.max_speed

@@ -4,7 +4,13 @@ methods. Nothing here imports the env, MuJoCo or torch."""
 
 from scenesense_explore.planners.collision import POLICIES, FclCollisionChecker
 from scenesense_explore.planners.explorer import GOAL_RULES, ExplorerConfig, FrontierExplorer
-from scenesense_explore.planners.follower import FollowerConfig, PathFollower, heading_error
+from scenesense_explore.planners.follower import (
+    FollowerConfig,
+    PathFollower,
+    heading_error,
+    polyline_length,
+    polyline_prefix,
+)
 from scenesense_explore.planners.frontiers import Frontier
 from scenesense_explore.planners.interface import PLAN_STATUSES, Candidate, Plan, Planner
 from scenesense_explore.planners.ompl_planner import PLANNERS, OmplConfig, plan_path, seed_ompl
@@ -45,6 +51,8 @@ __all__ = [
     "method_names",
     "plan_path",
     "planner_names",
+    "polyline_length",
+    "polyline_prefix",
     "register_method",
     "register_planner",
     "resolve_method",

@@ -20,6 +20,7 @@ heading (rolling at once would end too far off the path's first leg).
 from __future__ import annotations
 
 import copy
+import itertools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -77,6 +78,11 @@ class FollowerConfig:
     # Longest rollout (s) of a rolling turn; one that has not ended by then is refused.
     roll_horizon: float = 3.0
 
+    def stopping_distance(self, speed: float) -> float:
+        """Metres a robot at ``speed`` (m/s) travels before it stands: ``response_time`` at
+        that speed, then braking at ``max_decel``."""
+        return speed * self.response_time + speed**2 / (2 * self.max_decel)
+
 
 class _Steer(NamedTuple):
     """One command of the speed law, before any rolling floor."""
@@ -110,13 +116,20 @@ class PathFollower:
         self._sharp = self._turn > np.radians(self.config.corner_angle_deg)
         self._braking = self.config.corner_braking and len(self.path) >= 2
         self._sharp &= self._braking
-        cfg, v = self.config, self.config.cruise_speed
         # beyond this distance (m) no stop needs braking from cruise speed
-        self._reach = v * cfg.response_time + v**2 / (2 * cfg.max_decel)
+        self._reach = self.config.stopping_distance(self.config.cruise_speed)
 
-    def remaining(self, xy: np.ndarray) -> np.ndarray:
-        """The rest of the path from the robot's position."""
-        return np.vstack([xy[None, :2], self.path[self.progress + 1 :]])
+    def rest(self, xy: np.ndarray) -> np.ndarray:
+        """The path still to drive: from the point of the current segment nearest ``xy`` on
+        (the robot stays within the margin of the path, so this, not the robot's small offset
+        from it, is what must stay clear)."""
+        k = min(self.progress, len(self.path) - 2)
+        if k < 0:
+            return self.path.copy()
+        a, b = self.path[k], self.path[k + 1]
+        seg = b - a
+        t = float(np.clip(np.dot(xy[:2] - a, seg) / max(np.dot(seg, seg), 1e-12), 0.0, 1.0))
+        return np.vstack([a + t * seg, self.path[k + 1 :]])
 
     def deviation(self, xy: np.ndarray) -> float:
         """Planar distance (m) from ``xy`` to the nearest point of the path."""
@@ -423,6 +436,24 @@ def _slab(
 def _towards(value: float, goal: float, step: float) -> float:
     """``value`` moved towards ``goal`` by at most ``step``."""
     return value + min(max(goal - value, -step), step)
+
+
+def polyline_length(path: np.ndarray) -> float:
+    """Length (m) of a polyline."""
+    return float(np.hypot(*np.diff(path, axis=0).T).sum())
+
+
+def polyline_prefix(path: np.ndarray, length: float) -> np.ndarray:
+    """The first ``length`` metres of a polyline (all of it if shorter)."""
+    out = [path[0]]
+    for a, b in itertools.pairwise(path):
+        seg = float(np.hypot(*(b - a)))
+        if seg >= length:
+            out.append(a + (b - a) * (length / max(seg, 1e-12)))
+            break
+        out.append(b)
+        length -= seg
+    return np.array(out)
 
 
 def heading_error(pose: np.ndarray, target_xy: np.ndarray) -> float:

@@ -18,7 +18,6 @@ method is compared in the same loop:
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, replace
@@ -38,6 +37,8 @@ from scenesense_explore.planners import (
     Planner,
     heading_error,
     make_method,
+    polyline_length,
+    polyline_prefix,
     resolve_method,
     seed_ompl,
 )
@@ -312,7 +313,7 @@ class EpisodeRunner:
         speed, cfg = self.env.robot.speed, self.cfg.follower
         turn = abs(heading_error(np.array([0.0, 0.0, pose[2]]), plan.path[1] - pose[:2]))
         if speed >= self.cfg.loop.moving_speed and turn > np.radians(cfg.corner_angle_deg):
-            stop = speed * cfg.response_time + speed**2 / (2 * cfg.max_decel) + 0.05
+            stop = cfg.stopping_distance(speed) + 0.05
             heading = np.array([np.cos(pose[2]), np.sin(pose[2])])
             tries.insert(0, np.stack([pose[:2], pose[:2] + stop * heading]))
             if self.last_rest is not None:
@@ -333,7 +334,7 @@ class EpisodeRunner:
     def remember_rest(self) -> None:
         """Keep the rest of the path being left: a robot still moving brakes along it."""
         if self.follower is not None:
-            self.last_rest = rest_of_path(self.follower, self.env.robot.pose[:2])
+            self.last_rest = self.follower.rest(self.env.robot.pose[:2])
 
     def path_still_valid(self) -> bool:
         """The planner accepts the rest of the current path, from the point of the path
@@ -341,7 +342,7 @@ class EpisodeRunner:
         path, so the path itself (not the robot's small offset from it) is what must stay
         clear."""
         pose = self.env.robot.pose
-        rest = replace(self.current, path=rest_of_path(self.follower, pose[:2]))
+        rest = replace(self.current, path=self.follower.rest(pose[:2]))
         return self.planner.still_valid(self.env.map, pose, rest)
 
     def look_done(self, plan: Plan) -> None:
@@ -420,14 +421,14 @@ class EpisodeRunner:
         plan is computed, when that part is longer than the robot's stopping distance (found
         by bisection with the planner's own check); False when it is too short."""
         pose = self.env.robot.pose
-        rest = rest_of_path(self.follower, pose[:2])
-        lo, hi = 0.0, float(np.hypot(*np.diff(rest, axis=0).T).sum())
+        rest = self.follower.rest(pose[:2])
+        lo, hi = 0.0, polyline_length(rest)
         for _ in range(7):
             mid = (lo + hi) / 2
             probe = replace(self.current, path=polyline_prefix(rest, mid))
             lo, hi = (mid, hi) if self.planner.still_valid(self.env.map, pose, probe) else (lo, mid)
         cfg, speed = self.cfg.follower, self.env.robot.speed
-        stop = speed * cfg.response_time + speed**2 / (2 * cfg.max_decel)
+        stop = cfg.stopping_distance(speed)
         keep = lo - cfg.arrival_tolerance
         if keep < stop + cfg.arrival_tolerance:
             return False
@@ -444,8 +445,8 @@ class EpisodeRunner:
             return None
         if self.next_plan is not None or len(plan.path) < 2:
             return None
-        rest = rest_of_path(follower, self.env.robot.pose[:2])
-        if np.hypot(*np.diff(rest, axis=0).T).sum() > self.cfg.loop.preplan_distance_m:
+        rest = follower.rest(self.env.robot.pose[:2])
+        if polyline_length(rest) > self.cfg.loop.preplan_distance_m:
             return None
         a, b = plan.path[-2], plan.path[-1]
         return np.array([b[0], b[1], np.arctan2(b[1] - a[1], b[0] - a[0])])
@@ -604,10 +605,8 @@ class EpisodeRunner:
         if plan.status == "no_frontiers":
             self.end_reason = "frontiers exhausted"
             return False
-        self.failures += 1
-        self.reason = plan.status
-        if self.failures >= self.cfg.loop.max_failures:
-            self.end_reason = f"stuck ({plan.status})"
+        self._failed(plan.status)
+        if self.end_reason is not None:
             return False
         self.advance(0.0, 0.0)
         return True
@@ -630,7 +629,6 @@ class EpisodeRunner:
             self.end_reason = "coverage target reached" if reached else "time limit"
         if self.bar is not None:
             self.bar.close()
-        plugin, _ = resolve_method(cfg.method, cfg.planner, cfg.planner_settings)
         planner_config = getattr(self.planner, "config", None)
         metrics = self.rec.summary()
         metrics.update(
@@ -639,6 +637,7 @@ class EpisodeRunner:
                 "seed": cfg.seed,
                 "method": cfg.method,
                 "planner": type(self.planner).__name__,
+                "policy": getattr(planner_config, "policy", None),
                 "loop": cfg.loop.kind,
                 "latency_model": asdict(cfg.latency),
                 "end_reason": self.end_reason,
@@ -650,34 +649,7 @@ class EpisodeRunner:
                 ),
             }
         )
-        if getattr(self.planner, "config", None) is not None and plugin:
-            metrics["policy"] = getattr(planner_config, "policy", None)
         return EpisodeResult(metrics, self.rec, self.env, self.end_reason)
-
-
-def rest_of_path(follower: PathFollower, xy: np.ndarray) -> np.ndarray:
-    """The path still to drive: from the point of the current segment nearest ``xy`` on."""
-    path = follower.path
-    k = min(follower.progress, len(path) - 2)
-    if k < 0:
-        return path.copy()
-    a, b = path[k], path[k + 1]
-    seg = b - a
-    t = float(np.clip(np.dot(xy - a, seg) / max(np.dot(seg, seg), 1e-12), 0.0, 1.0))
-    return np.vstack([a + t * seg, path[k + 1 :]])
-
-
-def polyline_prefix(path: np.ndarray, length: float) -> np.ndarray:
-    """The first ``length`` metres of a polyline (all of it if shorter)."""
-    out = [path[0]]
-    for a, b in itertools.pairwise(path):
-        seg = float(np.hypot(*(b - a)))
-        if seg >= length:
-            out.append(a + (b - a) * (length / max(seg, 1e-12)))
-            break
-        out.append(b)
-        length -= seg
-    return np.array(out)
 
 
 def obstacle_rectangles(house: House, robot: RobotConfig) -> tuple[np.ndarray, np.ndarray]:
