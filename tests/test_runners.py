@@ -304,3 +304,45 @@ def test_the_next_plan_is_ready_on_arrival(closed_room):
     end = result.trajectory()[-1, 1:3]
     a_to_b = np.hypot(*np.subtract(B, A))
     assert np.hypot(*(end - np.array(B))) < a_to_b - 0.5, "the robot went on towards B"
+
+
+def test_turning_arc_and_suffix():
+    from scenesense_explore.planners import heading_error, polyline_suffix, turning_arc
+
+    pose = np.array([0.0, 0.0, 0.0])
+    arc = turning_arc(pose, np.array([0.0, 1.0]), 0.25)
+    centre = np.array([0.0, 0.25])  # a left turn
+    np.testing.assert_allclose(np.hypot(*(arc[:-1] - centre).T), 0.25, atol=1e-9)
+    assert np.allclose(arc[0], 0.0) and np.allclose(arc[-1], [0.0, 1.0])
+    last = np.array([*arc[-2], np.arctan2(*(arc[-1] - arc[-2])[::-1])])
+    assert abs(heading_error(last, arc[-1])) < 1e-9
+    assert turning_arc(pose, np.array([0.0, 0.3]), 0.25) is None  # inside the circle
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]])
+    np.testing.assert_allclose(polyline_suffix(path, 1.5), [[1.0, 0.5], [1.0, 2.0]])
+    np.testing.assert_allclose(polyline_suffix(path, 9.0), [[1.0, 2.0]])
+
+
+def test_a_moving_robot_rolls_onto_a_path_behind_a_corner_instead_of_turning_in_place(closed_room):
+    class Turn:
+        """Drive east; from x >= 1 m, a path that goes north."""
+
+        def plan(self, occ_map, pose, prior=None):
+            xy = np.asarray(pose[:2], float)
+            goal = xy + ([0.0, 1.2] if xy[0] >= 1.0 else [1.5, 0.0])
+            return Plan("ok", np.stack([xy, goal]), utility=1.0 + (xy[0] >= 1.0) * 10)
+
+        def still_valid(self, occ_map, pose, plan):
+            return True
+
+    speeds = {}
+    for radii in ((), (0.25, 0.12)):
+        cfg = EpisodeConfig(
+            latency=LatencyModel("zero"),
+            loop=LoopConfig(
+                kind="receding_horizon", initial_spin=False, switch_margin=0.1, join_radii_m=radii
+            ),
+            time_limit_s=6.0,
+        )
+        result = run_episode(closed_room, cfg, planner=Turn())
+        speeds[radii] = result.metrics["stop_time_s"]
+    assert speeds[()] >= 0.3 and speeds[(0.25, 0.12)] == 0.0  # a stop, then none

@@ -278,9 +278,16 @@ def test_closed_form_floor_and_ceiling_render_as_open3d_does(seed, pitch, cell, 
     np.testing.assert_allclose(frame.depth.ravel(), depth, atol=1e-5, rtol=1e-6)
     off = np.abs(frame.rgb.reshape(-1, 3).astype(int) - rgb).max(axis=-1) > 1
     # colours may differ only at ties, where two faces meet at the same depth (the depths
-    # agree above); a view exactly along the house's axes (yaw 0, pitch 0: seed 38 in its
-    # first free cell) puts a whole row of pixels on such an edge, 0.86 % of the image
-    assert off.mean() < 0.01
+    # agree above): a view exactly along the house's axes (yaw 0, pitch 0: seed 38 in its
+    # first free cell) puts a whole row of pixels on such an edge. A tie is a pixel whose
+    # Open3D colour changes when its ray is tilted by 1e-4 rad.
+    ties = np.zeros(len(rgb), dtype=bool)
+    for axis in range(3):
+        for tilt in (-1e-4, 1e-4):
+            rays = cam._rays.copy()
+            rays[:, 3 + axis] += tilt * np.linalg.norm(rays[:, 3:], axis=1)
+            ties |= (open3d_reference(house.mesh, rays, cfg.max_range)[1] != rgb).any(axis=1)
+    assert not (off & ~ties).any()
 
 
 def _frame(house):

@@ -1,4 +1,5 @@
-"""Mapping: the running 3D occupancy map (occupied / free / unknown) and its local crops."""
+"""Mapping: the running 3D occupancy map (occupied / free / unknown), its local crops, and
+the predicted layer of what it has not observed yet."""
 
 from scenesense_explore.mapping.occupancy import (
     FREE,
@@ -10,14 +11,17 @@ from scenesense_explore.mapping.occupancy import (
     OccupancyMap,
     column_states,
 )
+from scenesense_explore.mapping.predicted import Costmap2D, PredictedLayer
 
 __all__ = [
     "FREE",
     "OCCUPIED",
     "PAPER_CROP_SHAPE",
     "UNKNOWN",
+    "Costmap2D",
     "IntegrationStats",
     "MapConfig",
     "OccupancyMap",
+    "PredictedLayer",
     "column_states",
 ]

@@ -10,6 +10,8 @@ from scenesense_explore.planners.follower import (
     heading_error,
     polyline_length,
     polyline_prefix,
+    polyline_suffix,
+    turning_arc,
 )
 from scenesense_explore.planners.frontiers import Frontier
 from scenesense_explore.planners.interface import PLAN_STATUSES, Candidate, Plan, Planner
@@ -53,8 +55,10 @@ __all__ = [
     "planner_names",
     "polyline_length",
     "polyline_prefix",
+    "polyline_suffix",
     "register_method",
     "register_planner",
     "resolve_method",
     "seed_ompl",
+    "turning_arc",
 ]

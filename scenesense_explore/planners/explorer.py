@@ -26,7 +26,7 @@ from scenesense_explore.planners.frontiers import (
     score_frontiers,
 )
 from scenesense_explore.planners.interface import Candidate, Plan
-from scenesense_explore.planners.ompl_planner import OmplConfig, plan_path
+from scenesense_explore.planners.ompl_planner import OmplConfig, SoftCost, plan_path
 
 GOAL_RULES = ("utility", "nearest")
 
@@ -112,7 +112,7 @@ class FrontierExplorer:
     def update_checker(self, occ_map: OccupancyMap) -> FclCollisionChecker:
         """Rebuild the band grid and the fcl obstacles from the current map; reused while
         neither the map nor the swept columns have changed since."""
-        version = (id(occ_map), occ_map.scans, len(self._swept))
+        version = self.cache_key(occ_map)
         if self.checker is not None and version == self._version:
             return self.checker
         cfg = self.config
@@ -122,7 +122,7 @@ class FrontierExplorer:
         band_layers = int(np.ceil((cfg.robot_height - cfg.floor_clearance) / v))
         self.band = self.grid.states[:, :, :band_layers]
         self.swept = self._mask(self._swept, self.grid)
-        self.obstacles = obstacle_voxels(self.band, cfg.policy, self.swept)
+        self.obstacles = self.obstacle_mask()
         self.checker = FclCollisionChecker(
             self.obstacles,
             self.grid.key_lo,
@@ -181,6 +181,24 @@ class FrontierExplorer:
         clearance *= self.grid.voxel_size
         return clearance > self.config.check_radius + self.grid.voxel_size / 2
 
+    def cache_key(self, occ_map: OccupancyMap) -> tuple:
+        """What the band grid and the fcl obstacles depend on."""
+        return (id(occ_map), occ_map.scans, len(self._swept))
+
+    def obstacle_mask(self) -> np.ndarray:
+        """The band voxels fcl treats as obstacles (this planner: observed ones and its
+        policy's unknown columns)."""
+        return obstacle_voxels(self.band, self.config.policy, self.swept)
+
+    def soft_cost(self) -> SoftCost | None:
+        """Extra path cost per column for OMPL (none here: paths are shortest)."""
+        return None
+
+    def gain_inputs(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Per-column voxels a view would gain and columns that block the view (None: count
+        unknown voxels and stop at observed obstacles)."""
+        return None, None
+
     def plan(self, occ_map: OccupancyMap, pose: np.ndarray, prior: Any = None) -> Plan:
         """One planning cycle: frontiers, escape if inside the margin, goal choice, OMPL path,
         path check. ``prior`` (a predicted layer) is not used by this planner."""
@@ -210,10 +228,11 @@ class FrontierExplorer:
             checker.is_free,
             float(pose[2]),
             cfg.turn_cost,
+            *self.gain_inputs(),
         )
         if cfg.goal_rule == "nearest":
             scored.sort(key=lambda f: f.cost)
-        candidates = [Candidate(f.viewpoint, f.utility) for f in scored]
+        candidates = [Candidate(f.viewpoint, f.utility, f.centroid) for f in scored]
         for frontier in scored[: cfg.goals_to_try]:
             plan = self._plan_to(frontier, xy, checker, candidates, overlays)
             if plan is not None:
@@ -241,7 +260,12 @@ class FrontierExplorer:
         if np.hypot(*(frontier.viewpoint - xy)) <= self.config.look_radius:
             return Plan("ok", xy[None], goal=xy, look_on_arrival=True, **common)
         path = plan_path(
-            checker.is_free, xy, frontier.viewpoint, self.grid.bounds_xy, self.config.ompl
+            checker.is_free,
+            xy,
+            frontier.viewpoint,
+            self.grid.bounds_xy,
+            self.config.ompl,
+            self.soft_cost(),
         )
         if path is None or not checker.path_free(path):
             return None

@@ -456,6 +456,44 @@ def polyline_prefix(path: np.ndarray, length: float) -> np.ndarray:
     return np.array(out)
 
 
+def polyline_suffix(path: np.ndarray, length: float) -> np.ndarray:
+    """The polyline without its first ``length`` metres (its last point if shorter)."""
+    for k, (a, b) in enumerate(itertools.pairwise(path)):
+        seg = float(np.hypot(*(b - a)))
+        if seg > length:
+            cut = a + (b - a) * (length / max(seg, 1e-12))
+            return np.vstack([cut, path[k + 1 :]])
+        length -= seg
+    return np.asarray(path[-1:], float)
+
+
+def turning_arc(
+    pose: np.ndarray, target_xy: np.ndarray, radius: float, step: float = np.radians(10.0)
+) -> np.ndarray | None:
+    """A polyline from ``pose`` (x, y, yaw) that leaves along the robot's heading, turns on a
+    circle of ``radius`` metres towards ``target_xy`` until it faces it, then runs straight to
+    it (the shortest curve-then-straight path a robot that cannot turn tighter would drive).
+    Vertices every ``step`` radians on the arc; None when the target lies inside the circle."""
+    x, y, yaw = (float(c) for c in pose[:3])
+    target = np.asarray(target_xy[:2], float)
+    side = 1.0 if heading_error(pose, target) >= 0 else -1.0
+    centre = np.array([x - side * radius * np.sin(yaw), y + side * radius * np.cos(yaw)])
+    if np.hypot(*(target - centre)) <= radius * (1 + 1e-6):
+        return None
+    points = [np.array([x, y])]
+    swept = 0.0
+    while swept < 2 * np.pi:
+        heading = yaw + side * swept
+        err = heading_error(np.array([*points[-1], heading]), target)
+        if side * err <= step:  # faces the target within one more step
+            break
+        swept += step
+        angle = yaw + side * swept - side * np.pi / 2
+        points.append(centre + radius * np.array([np.cos(angle), np.sin(angle)]))
+    points.append(target)
+    return np.array(points)
+
+
 def heading_error(pose: np.ndarray, target_xy: np.ndarray) -> float:
     """Signed angle (radians) the robot must turn to face a point."""
     d = np.asarray(target_xy[:2], float) - np.asarray(pose[:2], float)

@@ -122,7 +122,7 @@ def _visible_unknown(unknown_count, blocked, ci, cj, max_cells, n_rays):  # prag
     """Unknown voxels in columns visible from (ci, cj): rays stop at blocked columns."""
     nx, ny = blocked.shape
     seen = np.zeros((nx, ny), dtype=np.bool_)
-    total = 0
+    total = 0.0
     for r in range(n_rays):
         ang = 2.0 * np.pi * r / n_rays
         dx, dy = np.cos(ang), np.sin(ang)
@@ -150,11 +150,15 @@ def score_frontiers(
     is_free=None,
     robot_yaw: float | None = None,
     turn_cost: float = 0.0,
+    gain_voxels: np.ndarray | None = None,
+    view_blocked: np.ndarray | None = None,
 ) -> list[Frontier]:
     """Fill viewpoint, gain, cost and utility = gain * exp(-(cost + turn) / length_scale) in
     place, where turn is ``turn_cost`` metres per radian the robot must turn from
     ``robot_yaw`` to face the viewpoint (a goal behind costs the time to turn round).
-    ``is_free(x, y)`` (the planner's collision check) vets viewpoints. Returns the frontiers
+    ``is_free(x, y)`` (the planner's collision check) vets viewpoints. ``gain_voxels`` (nx,
+    ny) replaces the count of unknown voxels per column that a view gains, and
+    ``view_blocked`` the columns where views stop (observed obstacles). Returns the frontiers
     with a reachable viewpoint, best utility first."""
     v = grid.voxel_size
     dist = path_lengths(nav, grid.column_index(robot_xy), v)
@@ -162,8 +166,10 @@ def score_frontiers(
     cells = np.argwhere(reach)
     if len(cells) == 0:
         return []
-    unknown_count = (grid.states == UNKNOWN).sum(axis=2).astype(np.int64)
-    blocked = (grid.states == OCCUPIED).any(axis=2)
+    if gain_voxels is None:
+        gain_voxels = (grid.states == UNKNOWN).sum(axis=2)
+    unknown_count = np.asarray(gain_voxels, dtype=np.float64)
+    blocked = (grid.states == OCCUPIED).any(axis=2) if view_blocked is None else view_blocked
     max_cells = int(sensor_range / v)
     scored = []
     for f in frontiers:

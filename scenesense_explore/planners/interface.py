@@ -35,6 +35,7 @@ class Candidate:
 
     goal: np.ndarray  # (2,) x, y in metres
     utility: float
+    face: np.ndarray | None = None  # (2,) what the goal looks at (a frontier's centre)
 
 
 @dataclass

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -72,15 +74,77 @@ class OmplConfig:
             raise ValueError("iterations must be >= 1")
 
 
+class SoftCost:
+    """An extra cost per metre driven through each column of a grid (metres of path per metre:
+    the soft-obstacle weight times the predicted occupancy), integrated along motions at a
+    quarter of the grid's resolution, so that no segment slips through a soft wall between two
+    samples. Column (i, j) spans ``origin + [i, i + 1) * resolution``; outside costs nothing.
+    """
+
+    def __init__(self, cost: np.ndarray, origin: np.ndarray, resolution: float) -> None:
+        cost = np.nan_to_num(np.asarray(cost, dtype=np.float64), nan=0.0)
+        if cost.ndim != 2 or (cost < 0).any():
+            raise ValueError("soft cost must be a 2-D grid of values >= 0")
+        self.shape = cost.shape
+        self._flat = cost.ravel().tolist()  # plain floats: the callback runs ~10^4 times/s
+        self.ox, self.oy = float(origin[0]), float(origin[1])
+        self.resolution = float(resolution)
+        self.step = self.resolution / 4
+
+    def segment(self, ax: float, ay: float, bx: float, by: float) -> float:
+        """Length of the segment plus its integrated extra cost (metres)."""
+        length = math.hypot(bx - ax, by - ay)
+        n = max(1, math.ceil(length / self.step))
+        ds = length / n
+        nx, ny, res, flat = self.shape[0], self.shape[1], self.resolution, self._flat
+        total = 0.0
+        for k in range(n):
+            t = (k + 0.5) / n
+            i = math.floor((ax + t * (bx - ax) - self.ox) / res)
+            j = math.floor((ay + t * (by - ay) - self.oy) / res)
+            if 0 <= i < nx and 0 <= j < ny:
+                total += flat[i * ny + j]
+        return length + total * ds
+
+    def path(self, points: np.ndarray) -> float:
+        """Cost of a polyline."""
+        return sum(
+            self.segment(float(a[0]), float(a[1]), float(b[0]), float(b[1]))
+            for a, b in itertools.pairwise(np.asarray(points, float))
+        )
+
+
+class _SoftObjective(ob.OptimizationObjective):
+    """Path length plus the soft cost along each motion. Path length is the motion-cost
+    heuristic (admissible, since the soft cost only adds), which BIT* uses."""
+
+    def __init__(self, info, soft: SoftCost) -> None:
+        super().__init__(info)
+        self.soft = soft
+
+    def stateCost(self, state) -> ob.Cost:
+        return ob.Cost(0.0)
+
+    def motionCost(self, a, b) -> ob.Cost:
+        return ob.Cost(self.soft.segment(a[0], a[1], b[0], b[1]))
+
+    def motionCostHeuristic(self, a, b) -> ob.Cost:
+        return ob.Cost(math.hypot(b[0] - a[0], b[1] - a[1]))
+
+
 def plan_path(
     is_free: Callable[[float, float], bool],
     start: np.ndarray,
     goal: np.ndarray,
     bounds_xy: np.ndarray,
     config: OmplConfig,
+    soft: SoftCost | None = None,
 ) -> np.ndarray | None:
     """A collision-free polyline (N, 2) from start to goal, or None if none was found within
-    the budget (an approximate solution does not count)."""
+    the budget (an approximate solution does not count). With ``soft``, an optimising planner
+    minimises length plus the soft cost (``RRTConnect`` ignores objectives: refused)."""
+    if soft is not None and config.planner == "RRTConnect":
+        raise ValueError("RRTConnect ignores cost objectives: use RRTstar, BITstar or similar")
     space = ob.RealVectorStateSpace(2)
     bounds = ob.RealVectorBounds(2)
     for axis in range(2):
@@ -97,6 +161,10 @@ def plan_path(
     s[0], s[1] = float(start[0]), float(start[1])
     g[0], g[1] = float(goal[0]), float(goal[1])
     setup.setStartAndGoalStates(s, g)
+    objective = None
+    if soft is not None:
+        objective = _SoftObjective(info, soft)
+        setup.setOptimizationObjective(objective)
     planner = PLANNERS[config.planner](info)
     setup.setPlanner(planner)
     budget = [0]
@@ -116,17 +184,31 @@ def plan_path(
     points = np.array(
         [[path.getState(i)[0], path.getState(i)[1]] for i in range(path.getStateCount())]
     )
-    return shortcut(points, is_free, config.check_step) if config.simplify else points
+    if not config.simplify:
+        return points
+    return shortcut(points, is_free, config.check_step, soft)
 
 
-def shortcut(path: np.ndarray, is_free: Callable[[float, float], bool], step: float) -> np.ndarray:
+def shortcut(
+    path: np.ndarray,
+    is_free: Callable[[float, float], bool],
+    step: float,
+    soft: SoftCost | None = None,
+) -> np.ndarray:
     """Deterministic simplification: from each kept waypoint jump to the farthest later one
-    reachable in a straight, collision-free line."""
+    reachable in a straight, collision-free line (with ``soft``, also no costlier than the
+    stretch it replaces, so the path's cost never rises)."""
+
+    def cheaper(i: int, j: int) -> bool:
+        if soft is None:
+            return True
+        a, b = path[i], path[j]
+        return soft.segment(a[0], a[1], b[0], b[1]) <= soft.path(path[i : j + 1]) + 1e-9
 
     out, i = [path[0]], 0
     while i < len(path) - 1:
         j = len(path) - 1
-        while j > i + 1 and not segment_clear(is_free, path[i], path[j], step):
+        while j > i + 1 and not (segment_clear(is_free, path[i], path[j], step) and cheaper(i, j)):
             j -= 1
         out.append(path[j])
         i = j

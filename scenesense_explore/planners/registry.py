@@ -6,9 +6,11 @@ here or, from a third-party package, through the entry-point group ``ENTRY_POINT
     [project.entry-points."scenesense_explore.planners"]
     my_planner = "my_package.module:MyPlanner"
 
-A *method* is a named preset: a plugin plus its settings. Sweeps, the CLI and reports name
-methods; ``conservative`` and ``optimistic`` are the frontier explorer with either collision
-policy.
+A *method* is a named preset: a plugin plus its settings, and where its predicted layer comes
+from. Sweeps, the CLI and reports name methods: ``conservative`` and ``optimistic`` are the
+frontier explorer with either collision policy; ``scenesense`` (K = 1) and ``scenesense-vote``
+(K = 4) the prediction-aware explorer fed the diffusion predictor, and ``oracle`` and
+``heuristic`` the same explorer fed the ground truth or a trivial rule (the controls).
 """
 
 from __future__ import annotations
@@ -20,19 +22,26 @@ from typing import Any
 
 from scenesense_explore.planners.explorer import FrontierExplorer
 from scenesense_explore.planners.interface import Planner
+from scenesense_explore.planners.predictive import PredictiveExplorer
 
 ENTRY_POINT_GROUP = "scenesense_explore.planners"
 
-_PLUGINS: dict[str, Callable[..., Planner]] = {"frontier": FrontierExplorer.from_settings}
+_PLUGINS: dict[str, Callable[..., Planner]] = {
+    "frontier": FrontierExplorer.from_settings,
+    "predictive": PredictiveExplorer.from_settings,
+}
 
 
 @dataclass(frozen=True)
 class Method:
-    """A named preset: which plugin, with which settings."""
+    """A named preset: which plugin, with which settings, and what fills its predicted layer
+    (``prediction``: ``PredictionConfig`` fields of ``scenesense_explore.runners``; None: the
+    planner gets no layer)."""
 
     planner: str
     settings: Mapping[str, Any] = field(default_factory=dict)
     description: str = ""
+    prediction: Mapping[str, Any] | None = None
 
 
 METHODS: dict[str, Method] = {
@@ -41,6 +50,30 @@ METHODS: dict[str, Method] = {
     ),
     "optimistic": Method(
         "frontier", {"policy": "optimistic"}, "frontier explorer; unknown space is free"
+    ),
+    "scenesense": Method(
+        "predictive",
+        {"policy": "conservative"},
+        "prediction-aware explorer; one diffusion sample per window (plain SceneSense)",
+        {"source": "scenesense", "k": 1},
+    ),
+    "scenesense-vote": Method(
+        "predictive",
+        {"policy": "conservative"},
+        "prediction-aware explorer; K = 4 diffusion samples per window, voted",
+        {"source": "scenesense", "k": 4},
+    ),
+    "oracle": Method(
+        "predictive",
+        {"policy": "conservative"},
+        "control: the ground truth as the prediction (same windows and cadence)",
+        {"source": "oracle"},
+    ),
+    "heuristic": Method(
+        "predictive",
+        {"policy": "conservative"},
+        "control: a rule as the prediction (floor and walls continue)",
+        {"source": "heuristic"},
     ),
 }
 

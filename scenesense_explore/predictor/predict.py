@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from scenesense_explore.mapping import UNKNOWN, OccupancyMap
 from scenesense_explore.predictor.checkpoint import load_checkpoint
 from scenesense_explore.predictor.config import DEFAULT_STEPS, GRID_SHAPE, SAMPLERS, PredictorConfig
 from scenesense_explore.predictor.encoder import subsample_points
@@ -35,10 +36,50 @@ class Prediction:
     ``vote``: float32 (40, 40, 23), the fraction of the K samples occupied at each voxel (the
     planner's occupancy probability); ``samples``: bool (K, 40, 40, 23). For a batch of N maps
     both gain a leading N axis. Observed voxels equal the observation in both.
+
+    Predicted from a running map (``Predictor.predict_at``), it also knows where it lies:
+    ``first_key`` (3,) is the map key of voxel (0, 0, 0), ``origin`` (3,) its corner in world
+    metres, and ``observed`` the voxels the map had observed (both with the leading N axis in a
+    batch).
     """
 
     vote: np.ndarray
     samples: np.ndarray
+    first_key: np.ndarray | None = None
+    origin: np.ndarray | None = None
+    observed: np.ndarray | None = None
+
+    @property
+    def k(self) -> int:
+        return int(self.samples.shape[-4])
+
+    @property
+    def agreement(self) -> np.ndarray:
+        """How unanimous the samples are per voxel: 1 when all agree, 0 for an even split."""
+        return np.abs(2.0 * self.vote - 1.0).astype(np.float32)
+
+
+def crop_windows(occ_map: OccupancyMap, centers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) first keys and (N, 40, 40, 23) int8 crops of the map centred at ``centers``
+    (N, 2 or 3; metres; the windows start at the floor slab, as the training crops do)."""
+    centers = np.asarray(centers, dtype=float)
+    if centers.ndim != 2 or centers.shape[1] not in (2, 3) or len(centers) == 0:
+        raise ValueError(f"centers must be an (N, 2) or (N, 3) array, got {centers.shape}")
+    if not np.isfinite(centers).all():
+        raise ValueError("centers must be finite")
+    keys = np.array([occ_map.crop_first_key(c[:2], GRID_SHAPE) for c in centers])
+    maps = np.stack([occ_map.crop_keys(key, GRID_SHAPE) for key in keys])
+    return keys, maps
+
+
+def located(
+    prediction: Prediction, first_keys: np.ndarray, maps: np.ndarray, voxel_size: float
+) -> Prediction:
+    """A batched prediction with its windows' first keys, origins and observed masks."""
+    prediction.first_key = np.asarray(first_keys, np.int64)
+    prediction.origin = prediction.first_key * float(voxel_size)
+    prediction.observed = maps != UNKNOWN
+    return prediction
 
 
 def pick_device(device: str | torch.device | None = None) -> torch.device:
@@ -205,6 +246,23 @@ class Predictor:
         if single:
             return Prediction(vote=vote[0], samples=samples[0])
         return Prediction(vote=vote, samples=samples)
+
+    def predict_at(
+        self,
+        occ_map: OccupancyMap,
+        centers: np.ndarray,
+        k: int = 4,
+        seed: int | None = None,
+        **sampling: Any,
+    ) -> Prediction:
+        """Predict (N, 40, 40, 23) windows of a running map centred at world points ``centers``
+        (N, 2 or 3; metres) in one batch of N x k samples, with each window's place in the
+        world. ``sampling``: ``steps``, ``guidance``, ``sampler`` as for ``predict``."""
+        first_keys, maps = crop_windows(occ_map, centers)
+        out = self.predict(maps, k=k, seed=seed, **sampling)
+        if out.vote.ndim == 3:
+            out = Prediction(out.vote[None], out.samples[None])
+        return located(out, first_keys, maps, occ_map.voxel_size)
 
     def _clouds(self, rgbd: PointsInput, n: int, single: bool) -> list[np.ndarray | None] | None:
         """Validated per-map clouds, or None when there is nothing to condition on."""

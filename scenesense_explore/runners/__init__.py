@@ -2,15 +2,14 @@
 episode reports. The room above the env, the predictor and the planners."""
 
 from scenesense_explore.runners.episode import (
-    LATENCY_KINDS,
     LOOPS,
     EpisodeConfig,
     EpisodeResult,
     EpisodeRunner,
-    LatencyModel,
     LoopConfig,
     run_episode,
 )
+from scenesense_explore.runners.latency import LATENCY_KINDS, LatencyModel
 
 __all__ = [
     "LATENCY_KINDS",

@@ -29,8 +29,10 @@ import numpy as np
 from scenesense_explore.env import SceneSenseExploreEnv
 from scenesense_explore.env.robot import RobotConfig, collision_boxes
 from scenesense_explore.houses import House
+from scenesense_explore.mapping import PredictedLayer
 from scenesense_explore.metrics import EpisodeRecorder
 from scenesense_explore.planners import (
+    METHODS,
     FollowerConfig,
     PathFollower,
     Plan,
@@ -39,37 +41,17 @@ from scenesense_explore.planners import (
     make_method,
     polyline_length,
     polyline_prefix,
+    polyline_suffix,
     resolve_method,
     seed_ompl,
+    turning_arc,
 )
+from scenesense_explore.runners.latency import LatencyModel
+from scenesense_explore.runners.prediction import PredictionConfig, PredictionWorker, make_source
 from scenesense_explore.sensors import CameraConfig
 
-LATENCY_KINDS = ("zero", "measured", "fixed")
 LOOPS = ("stop_and_plan", "receding_horizon")  # the first is the default
 _EPS = 1e-9
-
-
-@dataclass(frozen=True)
-class LatencyModel:
-    """How planning compute time becomes simulated time.
-
-    ``measured`` (the default) charges the wall-clock time the planner took on this machine;
-    ``zero`` charges nothing (an infinitely fast computer); ``fixed`` charges ``fixed_s``
-    seconds per planning cycle. Charged time is rounded to whole control steps, carrying the
-    remainder to the next cycle.
-    """
-
-    kind: str = "measured"
-    fixed_s: float = 0.1
-
-    def __post_init__(self) -> None:
-        if self.kind not in LATENCY_KINDS:
-            raise ValueError(f"latency must be one of {LATENCY_KINDS}, got {self.kind!r}")
-        if self.fixed_s < 0:
-            raise ValueError("fixed latency must be >= 0 seconds")
-
-    def charge(self, compute_s: float) -> float:
-        return {"zero": 0.0, "measured": compute_s, "fixed": self.fixed_s}[self.kind]
 
 
 @dataclass(frozen=True)
@@ -95,6 +77,12 @@ class LoopConfig:
     escape_arrival_m: float = 0.02  # an escape path out of the margin is followed this close
     escape_lookahead_m: float = 0.15
     moving_speed: float = 0.05  # m/s: slower, the robot counts as at rest when it switches
+    # rolling turns onto a new path, on the first of these circles the planner accepts (m);
+    # none: turn in place instead
+    join_radii_m: tuple[float, ...] = (0.25, 0.12)
+    join_turn_share: float = 0.8  # of the follower's top turn rate, on the joining circle
+    join_points_m: tuple[float, ...] = (0.3, 0.6, 1.0, 1.5, 2.0)  # along the new path
+    join_max_turn_deg: float = 90.0  # the sharpest corner allowed where the join meets the path
 
     def __post_init__(self) -> None:
         if self.kind not in LOOPS:
@@ -125,9 +113,19 @@ class EpisodeConfig:
     time_limit_s: float = 600.0
     coverage_target: float = 0.95
     clearance_margin_m: float = 0.08  # margin_time_s counts time closer than this to obstacles
+    prediction: Mapping[str, Any] = field(default_factory=dict)  # overrides the method's
 
     def __post_init__(self) -> None:
         resolve_method(self.method, self.planner, self.planner_settings)  # a clear error now
+        self.prediction_config()
+
+    def prediction_config(self) -> PredictionConfig | None:
+        """What fills the planner's predicted layer: the method's prediction settings with
+        ``prediction`` merged in (None: the method predicts nothing)."""
+        base = METHODS[self.method].prediction
+        if base is None and not self.prediction:
+            return None
+        return PredictionConfig.from_settings({**(base or {}), **self.prediction})
 
 
 @dataclass
@@ -221,6 +219,17 @@ class EpisodeRunner:
         self.failures = 0
         self.max_deviation = 0.0
         self._idle, self._last_time = 0, self.env.sim_time
+        self.layer: PredictedLayer | None = None
+        self.worker: PredictionWorker | None = None
+        self.candidate_faces: list[np.ndarray] = []  # where the last plan's best goals look
+        prediction = config.prediction_config()
+        if prediction is not None:
+            self.layer = PredictedLayer(self.env.map.voxel_size, prediction.newest_weight)
+            latency = prediction.latency or replace(
+                config.latency, fixed_s=prediction.fixed_latency_s
+            )
+            source = make_source(prediction, self.env.house.ground_truth)
+            self.worker = PredictionWorker(source, prediction, self.layer, latency, config.seed)
 
     # ------------------------------------------------------------------ shared steps
     def run(self, ompl_seeded: bool = True) -> EpisodeResult:
@@ -243,6 +252,10 @@ class EpisodeRunner:
         pose = env.robot.pose
         if self._record_pose is not None:
             self._record_pose(pose, env.map.voxel_size)
+        if self.layer is not None:
+            self.layer.forget_observed(env.map)
+            centers = [pose[:2], *self.candidate_faces]
+            self.worker.step(env.map, env.sim_time, centers)
         self.rec.step(self.info, env.robot.speed, waiting, spinning)
         if self.follower is not None:
             self.max_deviation = max(self.max_deviation, self.follower.deviation(pose[:2]))
@@ -301,10 +314,14 @@ class EpisodeRunner:
         (planning took time, or it was planned from the goal ahead); None if the planner
         rejects every joined path.
 
-        A moving robot cannot turn onto a path that leaves at an angle without leaving it:
-        it needs its stopping distance first. Such a path is first tried behind a lead-in as
-        long as that distance, along the path the robot was following (else straight along
-        its heading); the follower then brakes at the lead-in's end and turns there."""
+        A path that leaves at an angle sharper than a corner is joined, where the planner
+        accepts it, by a rolling turn: on along the robot's heading while it slows to the
+        turn's speed, round a circle of ``join_radius_m`` until it faces a point of the path,
+        straight to that point (the nearest of those tried), then on along the path. Else a
+        moving robot, which cannot turn onto the path without leaving it, first drives a
+        lead-in as long as its stopping distance, along the path it was following (else
+        straight along its heading), and brakes and turns at its end; a robot at rest turns
+        in place."""
         pose = self.env.robot.pose
         here = pose[None, :2]
         if len(plan.path) < 2:  # turn in place: here
@@ -312,18 +329,43 @@ class EpisodeRunner:
         tries = [here]
         speed, cfg = self.env.robot.speed, self.cfg.follower
         turn = abs(heading_error(np.array([0.0, 0.0, pose[2]]), plan.path[1] - pose[:2]))
-        if speed >= self.cfg.loop.moving_speed and turn > np.radians(cfg.corner_angle_deg):
-            stop = cfg.stopping_distance(speed) + 0.05
-            heading = np.array([np.cos(pose[2]), np.sin(pose[2])])
-            tries.insert(0, np.stack([pose[:2], pose[:2] + stop * heading]))
-            if self.last_rest is not None:
-                rest = np.vstack([here, self.last_rest[1:]])
-                tries.insert(0, polyline_prefix(rest, stop))
+        if turn > np.radians(cfg.corner_angle_deg):
+            if speed >= self.cfg.loop.moving_speed:
+                stop = cfg.stopping_distance(speed) + 0.05
+                heading = np.array([np.cos(pose[2]), np.sin(pose[2])])
+                tries.insert(0, np.stack([pose[:2], pose[:2] + stop * heading]))
+                if self.last_rest is not None:
+                    rest = np.vstack([here, self.last_rest[1:]])
+                    tries.insert(0, polyline_prefix(rest, stop))
+            for joined in self.rolling_joins(plan.path, pose, speed):
+                if self.planner.still_valid(self.env.map, pose, replace(plan, path=joined)):
+                    return replace(plan, path=joined)
         for lead in tries:
             joined = replace(plan, path=np.vstack([lead, plan.path[1:]]))
             if self.planner.still_valid(self.env.map, pose, joined):
                 return joined
         return None
+
+    def rolling_joins(self, path: np.ndarray, pose: np.ndarray, speed: float):
+        """Paths from the robot onto ``path`` by a rolling turn (see ``from_here``): on each
+        circle of ``join_radii_m`` in turn, joining the path ever further along."""
+        loop, cfg = self.cfg.loop, self.cfg.follower
+        length = polyline_length(path)
+        heading = np.array([np.cos(pose[2]), np.sin(pose[2])])
+        for radius in loop.join_radii_m:
+            turn_speed = min(speed, radius * loop.join_turn_share * cfg.max_turn_rate)
+            slow = max(0.0, cfg.stopping_distance(speed) - cfg.stopping_distance(turn_speed))
+            start = np.array([*(pose[:2] + slow * heading), pose[2]])
+            for along in loop.join_points_m:
+                rest = polyline_suffix(path, min(along, length))
+                arc = turning_arc(start, rest[0], radius)
+                max_turn = np.radians(loop.join_max_turn_deg)
+                if arc is not None and _turn_at_join(arc, rest) <= max_turn:
+                    joined = np.vstack([pose[:2], arc, rest[1:]])
+                    steps = np.hypot(*np.diff(joined, axis=0).T)
+                    yield joined[np.concatenate([[True], steps > 1e-6])]
+                if along >= length:
+                    break
 
     def drop(self, reason: str) -> None:
         """Stop following the current plan."""
@@ -360,6 +402,18 @@ class EpisodeRunner:
             self.advance(0.0, 0.0)
             return True
         return False
+
+    def plan_from(self, pose: np.ndarray) -> Plan:
+        """One planning cycle, with the predicted layer as the planner's prior."""
+        plan = self.planner.plan(self.env.map, pose, self.layer)
+        if self.worker is not None:
+            faces = [c.face for c in plan.candidates if c.face is not None]
+            self.candidate_faces = faces[: self.worker.config.windows - 1]
+        return plan
+
+    @property
+    def predicting(self) -> bool:
+        return self.worker is not None and self.worker.busy
 
     def show_frontiers(self, plan: Plan) -> None:
         if "frontiers" in plan.overlays:
@@ -399,7 +453,7 @@ class EpisodeRunner:
             self.reason = "path_invalid"
             self.next_plan = self._next_record = None
         arrival = self._arrival_pose()
-        plan = self.planner.plan(self.env.map, pose if arrival is None else arrival, None)
+        plan = self.plan_from(pose if arrival is None else arrival)
         compute = time.perf_counter() - t0
         charged, steps = self.charge(compute)
         self.pending = _Pending(
@@ -552,7 +606,7 @@ class EpisodeRunner:
                 return
             self.advance(linear, angular)
             return
-        self.advance(0.0, 0.0, waiting=self.pending is not None)
+        self.advance(0.0, 0.0, waiting=self.pending is not None or self.predicting)
 
     # ------------------------------------------------------------------ stop and plan
     def _stop_and_plan(self) -> None:
@@ -586,7 +640,7 @@ class EpisodeRunner:
     def _plan_and_wait(self) -> bool:
         """Plan, stand still while the computer works, then follow the plan or count the
         failure (standing one step: a stop, not a pause). False when the episode ends."""
-        plan = self.planner.plan(self.env.map, self.env.robot.pose, None)
+        plan = self.plan_from(self.env.robot.pose)
         charged, steps = self.charge(plan.compute_s)
         self.rec.plan(self.info["sim_time_s"], plan.compute_s, charged, plan.status, self.reason)
         self.show_frontiers(plan)
@@ -642,6 +696,7 @@ class EpisodeRunner:
                 "latency_model": asdict(cfg.latency),
                 "end_reason": self.end_reason,
                 "max_path_deviation_m": self.max_deviation,
+                **self._prediction_figures(),
                 "ompl_seeded": ompl_seeded,
                 "settings": _jsonable(asdict(cfg)),
                 "planner_settings": _jsonable(
@@ -650,6 +705,28 @@ class EpisodeRunner:
             }
         )
         return EpisodeResult(metrics, self.rec, self.env, self.end_reason)
+
+    def _prediction_figures(self) -> dict:
+        if self.worker is None:
+            return {"prediction": None}
+        cfg = self.worker.config
+        return {
+            "prediction": {**_jsonable(asdict(cfg)), "latency_model": asdict(self.worker.latency)},
+            **self.worker.stats.summary(),
+            "predicted_voxels_final": len(self.layer),
+        }
+
+
+def _turn_at_join(arc: np.ndarray, rest: np.ndarray) -> float:
+    """Heading change (radians) where a joining arc, ending at ``rest[0]``, meets ``rest``."""
+    if len(rest) < 2 or len(arc) < 2:
+        return 0.0
+    return _angle_between(arc[-1] - arc[-2], rest[1] - rest[0])
+
+
+def _angle_between(a: np.ndarray, b: np.ndarray) -> float:
+    """Unsigned angle (radians) between two planar vectors."""
+    return float(abs(np.arctan2(a[0] * b[1] - a[1] * b[0], np.dot(a, b))))
 
 
 def obstacle_rectangles(house: House, robot: RobotConfig) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,274 @@
+"""Filling the predicted layer during an episode: where to predict, with what, and when the
+result may be used.
+
+A *source* completes windows of the running map: ``scenesense`` (the diffusion predictor, K
+samples voted), ``oracle`` (the house's ground truth, an upper bound on what any predictor
+could give) or ``heuristic`` (a rule a student could write: the floor continues, walls
+continue upward and along their line). The ``PredictionWorker`` runs a source asynchronously
+in simulated time: a prediction requested at t becomes usable at t + its latency while the
+robot keeps following its path, and is then fused into the ``PredictedLayer``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from typing import Any, Protocol
+
+import numpy as np
+
+from scenesense_explore.houses.groundtruth import GroundTruth
+from scenesense_explore.mapping import OCCUPIED, UNKNOWN, OccupancyMap, PredictedLayer
+from scenesense_explore.runners.latency import LatencyModel
+
+SOURCES = ("scenesense", "oracle", "heuristic")
+WINDOW_SHAPE = (40, 40, 23)  # the predictor's window: 4 x 4 x 2.3 m at 0.1 m
+
+
+@dataclass(frozen=True)
+class PredictionConfig:
+    """What the worker predicts and how often. Seconds, metres.
+
+    ``windows``: one window centred at the robot plus ``windows - 1`` at the best candidate
+    frontiers of the last plan. ``latency``: how prediction compute becomes simulated time
+    (None: the episode's planning latency model, with ``fixed_s`` from ``fixed_latency_s``).
+    A window is predicted again only once at least ``min_new_voxels`` of it were observed
+    since its last prediction.
+    """
+
+    source: str = "scenesense"
+    k: int = 4
+    windows: int = 3
+    period_s: float = 1.0
+    fixed_latency_s: float = 0.3
+    latency: LatencyModel | None = None
+    newest_weight: float = 0.5
+    min_new_voxels: int = 200
+    steps: int | None = None  # diffusion steps (None: the checkpoint's)
+    checkpoint: str | None = None  # a checkpoint directory (None: the shipped weights)
+
+    def __post_init__(self) -> None:
+        if self.source not in SOURCES:
+            raise ValueError(f"prediction source must be one of {SOURCES}, got {self.source!r}")
+        if self.k < 1 or self.windows < 1:
+            raise ValueError("k and windows must be >= 1")
+        if self.period_s <= 0:
+            raise ValueError("period_s must be > 0 seconds")
+        if self.fixed_latency_s < 0:
+            raise ValueError("fixed_latency_s must be >= 0 seconds")
+
+    @classmethod
+    def from_settings(cls, settings: Mapping[str, Any]) -> PredictionConfig:
+        names = {f.name for f in fields(cls)}
+        unknown = set(settings) - names
+        if unknown:
+            raise ValueError(
+                f"unknown prediction settings {sorted(unknown)}; valid: {sorted(names)}"
+            )
+        settings = dict(settings)
+        if isinstance(settings.get("latency"), Mapping):
+            settings["latency"] = LatencyModel(**settings["latency"])
+        return cls(**settings)
+
+
+@dataclass
+class WindowVotes:
+    """Predicted occupancy of N windows of the map: ``vote`` (N, 40, 40, 23) in [0, 1],
+    ``agreement`` of the same shape (1: the samples agreed), ``first_key`` (N, 3)."""
+
+    vote: np.ndarray
+    agreement: np.ndarray
+    first_key: np.ndarray
+
+
+class PredictionSource(Protocol):
+    def predict_windows(
+        self, occ_map: OccupancyMap, centers: np.ndarray, seed: int
+    ) -> WindowVotes: ...
+
+
+def window_keys(occ_map: OccupancyMap, centers: np.ndarray) -> np.ndarray:
+    """(N, 3) first keys of the windows centred at ``centers`` (N, 2+; metres)."""
+    return np.array([occ_map.crop_first_key(c[:2], WINDOW_SHAPE) for c in centers], np.int64)
+
+
+class DiffusionSource:
+    """The SceneSense-style diffusion predictor, K samples per window in one batch."""
+
+    def __init__(self, k: int = 4, steps: int | None = None, checkpoint: str | None = None):
+        from scenesense_explore.predictor import Predictor
+
+        self.predictor = Predictor.load(checkpoint)
+        self.k, self.steps = k, steps
+
+    def predict_windows(self, occ_map: OccupancyMap, centers: np.ndarray, seed: int) -> WindowVotes:
+        out = self.predictor.predict_at(occ_map, centers, k=self.k, seed=seed, steps=self.steps)
+        return WindowVotes(out.vote, out.agreement, out.first_key)
+
+
+class OracleSource:
+    """The ground truth as the prediction: what a perfect predictor would say."""
+
+    def __init__(self, ground_truth: GroundTruth) -> None:
+        self.ground_truth = ground_truth
+
+    def predict_windows(self, occ_map: OccupancyMap, centers: np.ndarray, seed: int) -> WindowVotes:
+        keys = window_keys(occ_map, centers)
+        vote = np.stack([self.ground_truth.crop_keys(k, WINDOW_SHAPE) for k in keys])
+        vote = vote.astype(np.float32)
+        return WindowVotes(vote, np.ones_like(vote), keys)
+
+
+class HeuristicSource:
+    """A trivial predictor: unknown floor-slab voxels are floor; above an observed obstacle
+    voxel the column stays occupied (walls continue upward); a straight run of at least
+    ``min_run`` occupied columns continues through mostly unknown columns for up to ``reach``
+    columns (walls continue along their line); everything else unknown is free."""
+
+    def __init__(self, min_run: int = 3, reach: int = 10) -> None:
+        self.min_run, self.reach = min_run, reach
+
+    def predict_windows(self, occ_map: OccupancyMap, centers: np.ndarray, seed: int) -> WindowVotes:
+        keys = window_keys(occ_map, centers)
+        vote = np.stack([self.complete(occ_map.crop_keys(k, WINDOW_SHAPE)) for k in keys])
+        return WindowVotes(vote, np.ones_like(vote), keys)
+
+    def complete(self, window: np.ndarray) -> np.ndarray:
+        """Probability (0 or 1) of one (nx, ny, nz) window whose layer 0 is the floor slab."""
+        occupied = window == OCCUPIED
+        unknown = window == UNKNOWN
+        out = occupied.astype(np.float32)
+        out[:, :, 0] = np.where(unknown[:, :, 0], 1.0, out[:, :, 0])
+        above = np.maximum.accumulate(occupied[:, :, 1:], axis=2)  # occupied at or below
+        out[:, :, 1:] = np.where(unknown[:, :, 1:] & above, 1.0, out[:, :, 1:])
+        walls = occupied[:, :, 1:].any(axis=2)
+        # a wall runs on through columns that are mostly unknown (not through an opening seen)
+        open_columns = ~walls & (unknown[:, :, 1:].mean(axis=2) >= 0.5)
+        extended = self._extend(walls, open_columns)
+        out[:, :, 1:] = np.where(unknown[:, :, 1:] & extended[:, :, None], 1.0, out[:, :, 1:])
+        return out
+
+    def _extend(self, walls: np.ndarray, open_columns: np.ndarray) -> np.ndarray:
+        """Unknown columns that continue a straight run of wall columns."""
+        extended = np.zeros_like(walls)
+        for axis in (0, 1):
+            for step in (1, -1):
+                run = walls.copy()
+                for back in range(1, self.min_run):
+                    run &= _shifted(walls, axis, step * back)
+                front = run
+                for _ in range(self.reach):
+                    front = _shifted(front, axis, step) & open_columns & ~extended
+                    if not front.any():
+                        break
+                    extended |= front
+        return extended
+
+
+def _shifted(mask: np.ndarray, axis: int, by: int) -> np.ndarray:
+    """``out[i] = mask[i - by]`` along ``axis`` (False where that falls outside)."""
+    out = np.zeros_like(mask)
+    n = mask.shape[axis]
+    if abs(by) >= n:
+        return out
+    src = [slice(None)] * mask.ndim
+    dst = [slice(None)] * mask.ndim
+    if by >= 0:
+        src[axis], dst[axis] = slice(0, n - by), slice(by, n)
+    else:
+        src[axis], dst[axis] = slice(-by, n), slice(0, n + by)
+    out[tuple(dst)] = mask[tuple(src)]
+    return out
+
+
+def make_source(config: PredictionConfig, ground_truth: GroundTruth) -> PredictionSource:
+    if config.source == "oracle":
+        return OracleSource(ground_truth)
+    if config.source == "heuristic":
+        return HeuristicSource()
+    return DiffusionSource(config.k, config.steps, config.checkpoint)
+
+
+@dataclass
+class _InFlight:
+    votes: WindowVotes
+    ready_s: float
+
+
+@dataclass
+class PredictionStats:
+    requests: int = 0
+    windows: int = 0
+    compute_ms: list[float] = field(default_factory=list)
+    fused_voxels: int = 0
+
+    def summary(self) -> dict:
+        ms = np.array(self.compute_ms)
+        return {
+            "predictions": self.requests,
+            "predicted_windows": self.windows,
+            "prediction_ms_median": float(np.median(ms)) if len(ms) else None,
+            "prediction_ms_p90": float(np.percentile(ms, 90)) if len(ms) else None,
+            "predicted_voxels_fused": self.fused_voxels,
+        }
+
+
+class PredictionWorker:
+    """Runs a source every ``period_s`` of simulated time, one request in flight at a time,
+    and fuses each result into ``layer`` once its latency has passed."""
+
+    def __init__(
+        self,
+        source: PredictionSource,
+        config: PredictionConfig,
+        layer: PredictedLayer,
+        latency: LatencyModel,
+        seed: int = 0,
+    ) -> None:
+        self.source, self.config, self.layer, self.latency = source, config, layer, latency
+        self.seed = seed
+        self.stats = PredictionStats()
+        self.in_flight: _InFlight | None = None
+        self.next_due_s = 0.0
+        self._seen: dict[tuple[int, int], int] = {}  # window key -> observed voxels then
+
+    @property
+    def busy(self) -> bool:
+        return self.in_flight is not None
+
+    def step(self, occ_map: OccupancyMap, now: float, centers: Sequence[np.ndarray]) -> None:
+        """Fuse a result that became usable; request a new prediction when one is due."""
+        if self.in_flight is not None and now >= self.in_flight.ready_s - 1e-9:
+            votes, self.in_flight = self.in_flight.votes, None
+            for vote, agree, key in zip(votes.vote, votes.agreement, votes.first_key, strict=True):
+                self.stats.fused_voxels += self.layer.fuse(vote, key, occ_map, agree)
+        if self.in_flight is None and now >= self.next_due_s - 1e-9:
+            self.next_due_s = now + self.config.period_s
+            self._request(occ_map, now, centers)
+
+    def _request(self, occ_map: OccupancyMap, now: float, centers: Sequence[np.ndarray]) -> None:
+        chosen = self._changed(occ_map, np.array([c[:2] for c in centers], float))
+        if not len(chosen):
+            return
+        t0 = time.perf_counter()
+        votes = self.source.predict_windows(occ_map, chosen, self.seed + self.stats.requests)
+        compute = time.perf_counter() - t0
+        self.stats.requests += 1
+        self.stats.windows += len(chosen)
+        self.stats.compute_ms.append(compute * 1e3)
+        self.in_flight = _InFlight(votes, now + self.latency.charge(compute))
+
+    def _changed(self, occ_map: OccupancyMap, centers: np.ndarray) -> np.ndarray:
+        """The windows (at most ``windows``) whose map changed enough since they were last
+        predicted; a window is known by its first key's column."""
+        keep = []
+        for center, key in zip(centers, window_keys(occ_map, centers), strict=True):
+            if len(keep) >= self.config.windows:
+                break
+            tag = (int(key[0]) // 5, int(key[1]) // 5)
+            observed = int((occ_map.crop_keys(key, WINDOW_SHAPE) != UNKNOWN).sum())
+            if observed - self._seen.get(tag, -(10**9)) >= self.config.min_new_voxels:
+                self._seen[tag] = observed
+                keep.append(center)
+        return np.array(keep, float).reshape(-1, 2)

@@ -1,0 +1,191 @@
+"""The predicted layer, its sources and worker, the soft objective, and the prediction-aware
+planner."""
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from scenesense_explore.mapping import OCCUPIED, UNKNOWN, OccupancyMap, PredictedLayer
+from scenesense_explore.planners import OmplConfig, make_method, plan_path, seed_ompl
+from scenesense_explore.planners.ompl_planner import SoftCost
+from scenesense_explore.planners.predictive import PredictiveExplorer
+from scenesense_explore.runners import EpisodeConfig, EpisodeRunner, LatencyModel, LoopConfig
+from scenesense_explore.runners.latency import LatencyModel as Latency
+from scenesense_explore.runners.prediction import (
+    WINDOW_SHAPE,
+    HeuristicSource,
+    OracleSource,
+    PredictionConfig,
+    PredictionWorker,
+    window_keys,
+)
+
+
+def wall_map() -> OccupancyMap:
+    """A map that has seen a floor and the start of a wall along x at y = 1 m."""
+    occ = OccupancyMap()
+    floor = np.array([[x, y, -0.05] for x in np.arange(-1.0, 1.0, 0.1) for y in (0.0, 0.5)])
+    wall = np.array([[x, 1.05, z] for x in np.arange(-1.0, 0.0, 0.1) for z in (0.3, 0.6, 0.9)])
+    occ.integrate_points(np.array([0.0, 0.0, 0.5]), np.vstack([floor, wall]))
+    return occ
+
+
+def test_the_layer_fuses_only_unknown_voxels_and_forgets_what_is_observed():
+    occ = wall_map()
+    layer = PredictedLayer()
+    key = occ.crop_first_key(np.zeros(2), WINDOW_SHAPE)
+    observed = occ.crop_keys(key, WINDOW_SHAPE) != UNKNOWN
+    assert observed.any()
+    fused = layer.fuse(np.full(WINDOW_SHAPE, 0.8, np.float32), key, occ)
+    assert fused == int((~observed).sum()) == len(layer)
+    window = layer.window(key, WINDOW_SHAPE)
+    assert np.isnan(window[observed]).all() and np.allclose(window[~observed], 0.8)
+    # newest weighted more: a second vote of 0 moves the mean half way
+    layer.fuse(np.zeros(WINDOW_SHAPE, np.float32), key, occ)
+    assert np.allclose(layer.window(key, WINDOW_SHAPE)[~observed], 0.4)
+    # the map observes more: those voxels leave the layer at once
+    occ.integrate_points(np.array([0.0, 0.0, 0.5]), np.array([[1.5, 0.0, 0.5]]))
+    gone = layer.forget_observed(occ)
+    assert gone > 0
+    now_observed = occ.crop_keys(key, WINDOW_SHAPE) != UNKNOWN
+    assert np.isnan(layer.window(key, WINDOW_SHAPE)[now_observed]).all()
+    with pytest.raises(ValueError, match="probabilities"):
+        layer.fuse(np.full(WINDOW_SHAPE, np.nan, np.float32), key, occ)
+
+
+@given(
+    votes=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=6),
+    shift=st.tuples(st.integers(-30, 30), st.integers(-30, 30)),
+)
+def test_the_layer_never_holds_an_observed_voxel(votes, shift):
+    occ = wall_map()
+    layer = PredictedLayer(newest_weight=0.3)
+    for n, vote in enumerate(votes):
+        key = occ.crop_first_key(np.array(shift) * 0.1 * n, WINDOW_SHAPE)
+        layer.fuse(np.full(WINDOW_SHAPE, vote, np.float32), key, occ)
+        occ.integrate_points(np.array([0.0, 0.0, 0.5]), np.array([[0.3 * n, 0.2 * n, 0.4]]))
+        layer.forget_observed(occ)
+        held = np.isfinite(layer.probability)
+        observed = occ.crop_keys(layer.lo, layer.shape) != UNKNOWN
+        assert not (held & observed).any()
+        assert np.all((layer.probability[held] >= 0) & (layer.probability[held] <= 1))
+
+
+def test_the_costmap_is_the_band_maximum_per_column():
+    occ = OccupancyMap()
+    layer = PredictedLayer()
+    vote = np.zeros(WINDOW_SHAPE, np.float32)
+    vote[5, 7, 4] = 0.9  # 0.3-0.4 m above the floor slab (layer 0 is -0.1..0)
+    vote[6, 7, 20] = 0.9  # 1.9 m: above the robot
+    key = np.array([0, 0, -1])
+    layer.fuse(vote, key, occ)
+    cm = layer.costmap(0.05, 1.0)
+    assert cm.at(np.array([[0.55, 0.75]]))[0] == pytest.approx(0.9)
+    assert cm.at(np.array([[0.65, 0.75]]))[0] == pytest.approx(0.0)
+    assert np.isnan(cm.at(np.array([[50.0, 50.0]]))[0])
+
+
+def test_soft_cost_is_zero_where_the_vote_is_zero_and_grows_with_it():
+    costs = []
+    for vote in (0.0, 0.25, 0.5, 1.0):
+        grid = np.zeros((20, 20))
+        grid[8:12, :] = 2.0 * vote
+        costs.append(SoftCost(grid, np.zeros(2), 0.1).segment(0.05, 0.05, 1.95, 0.05))
+    assert costs[0] == pytest.approx(1.9)  # length only
+    assert np.all(np.diff(costs) > 0)
+    # a thin soft wall is not dodged between two samples
+    wall = np.zeros((20, 20))
+    wall[10, :] = 100.0
+    assert SoftCost(wall, np.zeros(2), 0.1).segment(0.0, 0.5, 2.0, 0.5) > 10.0
+
+
+def test_a_soft_path_avoids_a_high_vote_region_that_a_shortest_path_crosses():
+    seed_ompl(0)
+    grid = np.zeros((100, 100))
+    grid[45:55, 5:95] = 20.0  # a predicted wall across the direct route, open at both ends
+    soft = SoftCost(grid, np.zeros(2), 0.1)
+    bounds = np.array([[0.0, 0.0], [10.0, 10.0]])
+    start, goal = np.array([1.0, 5.0]), np.array([9.0, 5.0])
+    cfg = OmplConfig(planner="BITstar", iterations=1000)
+    shortest = plan_path(lambda x, y: True, start, goal, bounds, cfg)
+    avoiding = plan_path(lambda x, y: True, start, goal, bounds, cfg, soft)
+    assert soft.path(shortest) > 20.0  # straight through
+    assert soft.path(avoiding) < 15.0  # round the end of the wall
+    with pytest.raises(ValueError, match="ignores cost"):
+        plan_path(lambda x, y: True, start, goal, bounds, OmplConfig(), soft)
+
+
+def test_heuristic_continues_the_floor_and_walls():
+    occ = wall_map()
+    source = HeuristicSource()
+    votes = source.predict_windows(occ, np.zeros((1, 2)), seed=0)
+    key = votes.first_key[0]
+    state = occ.crop_keys(key, WINDOW_SHAPE)
+    vote = votes.vote[0]
+    assert np.all(vote[:, :, 0][state[:, :, 0] == UNKNOWN] == 1.0)  # the floor continues
+    wall_col = occ.keys_of(np.array([[-0.55, 1.05, 0.6]]))[0] - key
+    assert vote[wall_col[0], wall_col[1], 15] == 1.0  # the wall continues upward
+    beyond = occ.keys_of(np.array([[0.45, 1.05, 0.6]]))[0] - key
+    assert vote[beyond[0], beyond[1], 5] == 1.0  # ... and along its line
+    assert vote[beyond[0], beyond[1] - 5, 5] == 0.0  # open space stays free
+    assert np.all(vote[state == OCCUPIED] == 1.0)
+
+
+def test_the_worker_delays_predictions_by_their_latency(house0):
+    from scenesense_explore.env import SceneSenseExploreEnv
+
+    env = SceneSenseExploreEnv(house=house0, observations=("pose",))
+    env.reset(seed=0)
+    layer = PredictedLayer()
+    cfg = PredictionConfig(source="oracle", period_s=1.0, min_new_voxels=1)
+    worker = PredictionWorker(OracleSource(house0.ground_truth), cfg, layer, Latency("fixed", 0.5))
+    centers = [env.robot.pose[:2]]
+    worker.step(env.map, 0.0, centers)
+    assert worker.busy and len(layer) == 0
+    worker.step(env.map, 0.4, centers)
+    assert len(layer) == 0
+    worker.step(env.map, 0.5, centers)
+    assert not worker.busy or worker.in_flight.ready_s > 0.5
+    assert len(layer) > 0
+    key = window_keys(env.map, np.array(centers))[0]
+    truth = house0.ground_truth.crop_keys(key, WINDOW_SHAPE)
+    held = np.isfinite(layer.window(key, WINDOW_SHAPE))
+    assert np.array_equal(layer.window(key, WINDOW_SHAPE)[held] > 0.5, truth[held])
+
+
+def test_prediction_methods_use_the_predictive_planner():
+    planner = make_method("oracle")
+    assert isinstance(planner, PredictiveExplorer)
+    assert planner.config.ompl.planner == "BITstar"
+    cfg = EpisodeConfig(method="scenesense-vote")
+    assert cfg.prediction_config().k == 4 and cfg.prediction_config().source == "scenesense"
+    assert EpisodeConfig(method="conservative").prediction_config() is None
+    with pytest.raises(ValueError, match="unknown prediction settings"):
+        EpisodeConfig(method="oracle", prediction={"samples": 3})
+    with pytest.raises(ValueError, match="optimising"):
+        make_method("oracle", settings={"ompl": {"planner": "RRTConnect"}})
+
+
+@pytest.mark.parametrize("loop", ["stop_and_plan", "receding_horizon"])
+def test_an_oracle_episode_keeps_observed_space_out_of_the_layer(house0, loop):
+    checked = []
+
+    def check(env):
+        layer = runner.layer
+        held = np.isfinite(layer.probability)
+        if held.any():
+            observed = env.map.crop_keys(layer.lo, layer.shape) != UNKNOWN
+            checked.append(int((held & observed).sum()))
+
+    cfg = EpisodeConfig(
+        method="oracle",
+        loop=LoopConfig(kind=loop),
+        latency=LatencyModel("fixed", 0.05),
+        time_limit_s=25.0,
+    )
+    runner = EpisodeRunner(house0, cfg, make_method("oracle"), on_step=check)
+    m = runner.run().metrics
+    assert checked and max(checked) == 0
+    assert m["predictions"] > 0 and m["predicted_voxels_final"] > 0
+    assert m["prediction"]["source"] == "oracle" and m["collisions"] == 0
