@@ -4,7 +4,8 @@ Anchor: Habitat-sim's README reports 2,050 RGB-D frames/s at 128 x 128 in one pr
 GPU. We measure SceneSenseExplore-v0 on this CPU: one process at 128 px (the median of five
 consecutive 600-step runs of one episode, since neighbours on this shared VM move single runs
 by about 5 %) and 256 px, a 2-env AsyncVectorEnv at 128 px, two independent env processes,
-and where a 128 px step spends its time.
+and where a 128 px step spends its time; and ``SceneSensePredictExplore-v0``, the env with
+the predicted window around the robot in its observation (diffusion K = 1, and the heuristic).
 """
 
 from __future__ import annotations
@@ -116,6 +117,27 @@ def processes(n: int = 2) -> float:
         return float(sum(pool.map(_single_128, range(n))))
 
 
+def with_predictions(source: str, steps: int = 300) -> float:
+    """Steps per second of ``SceneSensePredictExplore-v0`` at 128 px: the env plus one
+    window predicted around the robot every simulated second (10 steps)."""
+    env = gym.make(
+        "SceneSensePredictExplore-v0",
+        house=HOUSE,
+        camera=CameraConfig(width=128, height=128),
+        source=source,
+        period_s=1.0,
+    )
+    env.reset(seed=0)
+    for t in range(20):
+        env.step(policy(t))
+    t0 = time.perf_counter()
+    for t in range(steps):
+        *_, terminated, truncated, _ = env.step(policy(t))
+        if terminated or truncated:
+            env.reset()
+    return steps / (time.perf_counter() - t0)
+
+
 def main() -> dict:
     # The headline is the median of five runs: on this shared VM single runs vary by ~5 %.
     runs_128 = single(128, 600, repeats=5)
@@ -124,6 +146,7 @@ def main() -> dict:
     vec = vector(750)
     procs = processes()
     parts = breakdown(500)
+    predicted = {source: with_predictions(source) for source in ("scenesense", "heuristic")}
     result = {
         "benchmark": "env_steps",
         "steps_per_s_128": round(s128, 1),
@@ -136,6 +159,7 @@ def main() -> dict:
         "target_steps_per_s_128": 500,
         "ratio_128_vs_target": round(s128 / 500, 3),
         "breakdown_128_ms": parts,
+        "predict_env_steps_per_s_128": {k: round(v, 1) for k, v in predicted.items()},
     }
     print(
         f"128 px: {s128:.0f} steps/s (median of 5 runs, {min(runs_128):.0f}-{max(runs_128):.0f}; "
@@ -145,6 +169,10 @@ def main() -> dict:
         f"2 independent processes: {procs:.0f} steps/s"
     )
     print("128 px step, ms per part: " + ", ".join(f"{k} {v:.2f}" for k, v in parts.items()))
+    print(
+        "SceneSensePredictExplore-v0 at 128 px, one window a simulated second: "
+        + ", ".join(f"{k} {v:.0f} steps/s" for k, v in predicted.items())
+    )
     print(json.dumps(result))
     return result
 

@@ -3,7 +3,9 @@ that an interrupted run resumes where it stopped (OMPL's random stream is seeded
 process, so every episode gets a fresh one). Shared by the experiment scripts here.
 
 A job is a plain dict: ``house``, ``seed``, ``method``, ``loop`` (``LoopConfig`` fields),
-``latency`` (``LatencyModel`` fields), ``time_limit_s`` and optionally ``planner_settings``.
+``latency`` (``LatencyModel`` fields), ``time_limit_s`` and optionally ``planner_settings`` and
+``prediction`` (``PredictionConfig`` fields). A row holds the job, its metrics, its coverage
+every simulated second and the error, if it raised.
 """
 
 from __future__ import annotations
@@ -35,12 +37,22 @@ def run_job(job: dict) -> dict:
             loop=LoopConfig(**job.get("loop", {})),
             latency=LatencyModel(**job["latency"]),
             time_limit_s=job["time_limit_s"],
+            prediction=job.get("prediction", {}),
         )
-        metrics = run_episode(job["house"], cfg).metrics
+        result = run_episode(job["house"], cfg)
+        metrics = result.metrics
         metrics.pop("settings")
-        return {"job": job, "metrics": metrics, "error": None}
+        return {"job": job, "metrics": metrics, "coverage": coverage_trace(result), "error": None}
     except Exception as exc:  # an episode that raises is recorded, the sweep goes on
         return {"job": job, "metrics": None, "error": f"{exc!r}\n{traceback.format_exc()}"}
+
+
+def coverage_trace(result, period_s: float = 1.0) -> list[float]:
+    """Coverage at every whole ``period_s`` of simulated time, for coverage-over-time plots."""
+    traj = result.trajectory()
+    times = np.arange(0.0, traj[-1, 0] + 1e-9, period_s)
+    idx = np.searchsorted(traj[:, 0], times, side="right") - 1
+    return [round(float(c), 4) for c in traj[np.maximum(idx, 0), 4]]
 
 
 def run_jobs(jobs: Iterable[dict], out: Path, workers: int = 1, desc: str = "episodes") -> list:

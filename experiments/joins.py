@@ -20,6 +20,11 @@ SETTINGS = {
     "stop_and_plan, rolling joins": {"kind": "stop_and_plan"},
     "receding_horizon, turn in place": {"kind": "receding_horizon", "join_radii_m": []},
     "receding_horizon, rolling joins": {"kind": "receding_horizon"},
+    # switches only when the path is blocked or the goal no longer wanted
+    "receding_horizon, rolling joins, forced switches only": {
+        "kind": "receding_horizon",
+        "switch_margin": 1000.0,
+    },
 }
 METHODS = ("conservative", "optimistic")
 KEYS = ("time_to_90_s", "stop_time_s", "stops", "collisions", "min_clearance_m")

@@ -15,3 +15,8 @@ _gym.register(
     entry_point="scenesense_explore.env:SceneSenseExploreEnv",
     max_episode_steps=2000,
 )
+_gym.register(
+    id="SceneSensePredictExplore-v0",
+    entry_point="scenesense_explore.runners.observation:make_predict_env",
+    max_episode_steps=2000,
+)

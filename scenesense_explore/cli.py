@@ -114,15 +114,18 @@ def cmd_explore(args: argparse.Namespace) -> int:
     return 0
 
 
-DEMO_METHODS = ("conservative", "optimistic")
+DEMO_METHODS = ("conservative", "optimistic", "scenesense-vote")
+DEMO_OMPL = ("--ompl-planner", "BITstar", "--iterations", "1000")  # one planner for all
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """The main job: explore the default test house with both baselines, print a table."""
+    """The main job: explore the default test house with both baselines and with SceneSense
+    predictions (the same OMPL planner for all), print a table and draw the house explored
+    without and with prediction side by side."""
     from scenesense_explore.houses import seeds_for
     from scenesense_explore.houses.render import save_house_picture
     from scenesense_explore.runners import run_episode
-    from scenesense_explore.runners.report import write_episode
+    from scenesense_explore.runners.report import side_by_side, write_episode
 
     house = seeds_for("test", 1)[0]
     out = Path(args.out)
@@ -130,6 +133,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     for method in DEMO_METHODS:
         ns = build_parser().parse_args(
             ["explore", "--house", str(house), "--method", method, "--out", str(out / method)]
+            + list(DEMO_OMPL)
         )
         result = run_episode(house, _episode_config(ns), progress=True)
         write_episode(result, out / method)
@@ -137,7 +141,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
         if method == DEMO_METHODS[0]:
             save_house_picture(result.env.house, out / "house.png")
     print(_table(rows))
-    print(f"results in {out}/")
+    baselines = [r for r in rows if r["prediction"] is None]
+    best = min(baselines, key=lambda r: r["time_to_90_s"] or float("inf"))["method"]
+    picture = side_by_side(
+        [out / best / "run.png", out / DEMO_METHODS[-1] / "run.png"],
+        [f"without prediction ({best})", f"with prediction ({DEMO_METHODS[-1]})"],
+        out / "with_without.png",
+    )
+    print(f"results in {out}/ (the two runs side by side: {picture})")
     return 0
 
 
@@ -154,11 +165,12 @@ def _table(rows: list[dict]) -> str:
         ("min_clearance_m", "{:.3f}"),
         ("path_length_m", "{:.1f}"),
         ("planning_ms_median", "{:.1f}"),
+        ("prediction_ms_median", "{:.0f}"),
     ]
     head = " | ".join(c for c, _ in cols)
     lines = [head, "-" * len(head)]
     for r in rows:
-        lines.append(" | ".join("-" if r[c] is None else f.format(r[c]) for c, f in cols))
+        lines.append(" | ".join("-" if r.get(c) is None else f.format(r[c]) for c, f in cols))
     return "\n".join(lines)
 
 

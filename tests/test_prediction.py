@@ -1,6 +1,8 @@
 """The predicted layer, its sources and worker, the soft objective, and the prediction-aware
 planner."""
 
+import warnings
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -189,3 +191,42 @@ def test_an_oracle_episode_keeps_observed_space_out_of_the_layer(house0, loop):
     assert checked and max(checked) == 0
     assert m["predictions"] > 0 and m["predicted_voxels_final"] > 0
     assert m["prediction"]["source"] == "oracle" and m["collisions"] == 0
+
+
+@pytest.mark.parametrize("source", ["scenesense", "heuristic"])
+def test_the_prediction_observation_env_passes_check_env_and_is_deterministic(source):
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    from scenesense_explore.sensors import CameraConfig
+
+    def make():
+        return gym.make(
+            "SceneSensePredictExplore-v0",
+            house=0,
+            camera=CameraConfig(width=32, height=32),
+            source=source,
+            period_s=0.5,
+        )
+
+    from scenesense_explore.runners.observation import make_predict_env
+
+    wrapped = make_predict_env(
+        source=source, period_s=0.5, house=0, camera=CameraConfig(width=32, height=32)
+    )
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*different from the unwrapped")
+        check_env(wrapped, skip_render_check=True)  # the wrapper itself, not the base env
+    traces = []
+    for _ in range(2):
+        env = make()
+        obs, _ = env.reset(seed=3)
+        env.action_space.seed(3)
+        trace = [obs["predicted"]]
+        for _ in range(12):
+            obs, *_ = env.step(env.action_space.sample())
+            trace.append(obs["predicted"])
+        traces.append(np.stack(trace))
+        assert env.observation_space.contains(obs)
+    np.testing.assert_array_equal(*traces)
+    assert (traces[0] != 0.5).any() and np.all((traces[0] >= 0) & (traces[0] <= 1))

@@ -15,7 +15,14 @@ from scenesense_explore.planners.follower import (
 )
 from scenesense_explore.planners.frontiers import Frontier
 from scenesense_explore.planners.interface import PLAN_STATUSES, Candidate, Plan, Planner
-from scenesense_explore.planners.ompl_planner import PLANNERS, OmplConfig, plan_path, seed_ompl
+from scenesense_explore.planners.ompl_planner import (
+    PLANNERS,
+    OmplConfig,
+    SoftCost,
+    plan_path,
+    seed_ompl,
+)
+from scenesense_explore.planners.predictive import PredictiveConfig, PredictiveExplorer
 from scenesense_explore.planners.registry import (
     ENTRY_POINT_GROUP,
     METHODS,
@@ -47,6 +54,9 @@ __all__ = [
     "PathFollower",
     "Plan",
     "Planner",
+    "PredictiveConfig",
+    "PredictiveExplorer",
+    "SoftCost",
     "heading_error",
     "make_method",
     "make_planner",

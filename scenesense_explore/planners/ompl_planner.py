@@ -173,7 +173,9 @@ def plan_path(
         budget[0] += 1
         return budget[0] > config.iterations
 
-    with _ompl_log(ou.LogLevel.LOG_WARN):
+    # BIT* warns, once per solve, that the soft objective has no cost-to-go heuristic (these
+    # bindings cannot set one from Python); it uses the motion-cost heuristic, so that is noise
+    with _ompl_log(ou.LogLevel.LOG_WARN if soft is None else ou.LogLevel.LOG_ERROR):
         if config.planner in TIMED_PLANNERS:
             setup.solve(ob.timedPlannerTerminationCondition(config.time_budget_s))
         else:

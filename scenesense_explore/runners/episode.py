@@ -222,6 +222,8 @@ class EpisodeRunner:
         self.layer: PredictedLayer | None = None
         self.worker: PredictionWorker | None = None
         self.candidate_faces: list[np.ndarray] = []  # where the last plan's best goals look
+        self.through_prediction = False  # the path followed crossed predicted space
+        self.wrong_prediction_replans = 0
         prediction = config.prediction_config()
         if prediction is not None:
             self.layer = PredictedLayer(self.env.map.voxel_size, prediction.newest_weight)
@@ -294,7 +296,8 @@ class EpisodeRunner:
         return charged, steps
 
     def follow(self, plan: Plan) -> None:
-        """Start following ``plan`` (an escape path precisely, to leave the margin)."""
+        """Start following ``plan`` (an escape path precisely, turning in place, to leave
+        the margin)."""
         follower = self.cfg.follower
         if plan.status == "escape":
             loop = self.cfg.loop
@@ -302,10 +305,12 @@ class EpisodeRunner:
                 follower,
                 arrival_tolerance=loop.escape_arrival_m,
                 lookahead=loop.escape_lookahead_m,
+                roll_speed=0.0,  # inside the margin already: turn in place, never roll
             )
         self.current, self.looking = plan, None
         self.next_plan = self._next_record = None
         self.follower = PathFollower(plan.path, follower)
+        self.through_prediction = self.crosses_prediction(plan.path)
         self.env.overlays["goal"] = plan.goal
         self.failures = 0
 
@@ -382,10 +387,29 @@ class EpisodeRunner:
         """The planner accepts the rest of the current path, from the point of the path
         nearest the robot: the follower keeps the robot within its margin of the planned
         path, so the path itself (not the robot's small offset from it) is what must stay
-        clear."""
+        clear. A path that ran through predicted space when it was adopted and is now
+        blocked counts as a replan caused by a wrong prediction."""
         pose = self.env.robot.pose
         rest = replace(self.current, path=self.follower.rest(pose[:2]))
-        return self.planner.still_valid(self.env.map, pose, rest)
+        valid = self.planner.still_valid(self.env.map, pose, rest)
+        if not valid and self.through_prediction:
+            self.wrong_prediction_replans += 1
+            self.through_prediction = False
+        return valid
+
+    def crosses_prediction(self, path: np.ndarray) -> bool:
+        """Whether a path passes over a column the predicted layer holds in the robot's band
+        (space not yet observed, which the planner took from the prediction)."""
+        if self.layer is None or len(self.layer) == 0 or len(path) < 2:
+            return False
+        v = self.layer.voxel_size
+        n = max(2, int(np.ceil(polyline_length(path) / v)) + 1)
+        length = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+        along = np.linspace(0.0, length[-1], n)
+        xy = np.column_stack([np.interp(along, length, path[:, k]) for k in (0, 1)])
+        robot = self.robot
+        cost = self.layer.costmap(robot.clearance, robot.clearance + robot.height)
+        return bool(np.isfinite(cost.at(xy)).any())
 
     def look_done(self, plan: Plan) -> None:
         """The robot faces the plan's point: tell the planner, then plan again."""
@@ -409,7 +433,15 @@ class EpisodeRunner:
         if self.worker is not None:
             faces = [c.face for c in plan.candidates if c.face is not None]
             self.candidate_faces = faces[: self.worker.config.windows - 1]
+            self.show_predicted()
         return plan
+
+    def show_predicted(self) -> None:
+        """The columns predicted occupied in the robot's band, for the pictures."""
+        robot = self.robot
+        costmap = self.layer.costmap(robot.clearance, robot.clearance + robot.height)
+        cells = np.argwhere(np.nan_to_num(costmap.cost) >= 0.5)
+        self.env.overlays["predicted"] = costmap.origin + (cells + 0.5) * costmap.resolution
 
     @property
     def predicting(self) -> bool:
@@ -696,6 +728,8 @@ class EpisodeRunner:
                 "latency_model": asdict(cfg.latency),
                 "end_reason": self.end_reason,
                 "max_path_deviation_m": self.max_deviation,
+                # standing still while planning or prediction is in flight, per sim second
+                "waiting_share": metrics["pause_time_s"] / max(metrics["sim_time_s"], _EPS),
                 **self._prediction_figures(),
                 "ompl_seeded": ompl_seeded,
                 "settings": _jsonable(asdict(cfg)),
@@ -714,6 +748,7 @@ class EpisodeRunner:
             "prediction": {**_jsonable(asdict(cfg)), "latency_model": asdict(self.worker.latency)},
             **self.worker.stats.summary(),
             "predicted_voxels_final": len(self.layer),
+            "wrong_prediction_replans": self.wrong_prediction_replans,
         }
 
 

@@ -12,15 +12,16 @@ import numpy as np
 def write_episode(result, out: Path) -> list[Path]:
     """Write ``metrics.json`` (the episode's figures: identical for the same seed under the
     zero or fixed latency models), ``timing.json`` (wall-clock planning times on this
-    machine), ``trajectory.csv``, ``coverage.png`` and ``run.png``."""
+    machine: planning and prediction), ``trajectory.csv``, ``coverage.png`` and ``run.png``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
-    metrics = {k: v for k, v in result.metrics.items() if not k.startswith("planning_ms")}
-    timing = {k: v for k, v in result.metrics.items() if k.startswith("planning_ms")}
+    wall = ("planning_ms", "prediction_ms")  # this machine's clock: not part of the episode
+    metrics = {k: v for k, v in result.metrics.items() if not k.startswith(wall)}
+    timing = {k: v for k, v in result.metrics.items() if k.startswith(wall)}
     metrics_path = out / "metrics.json"
     metrics_path.write_text(json.dumps(metrics, indent=2, sort_keys=True))
     timing_path = out / "timing.json"
@@ -61,3 +62,21 @@ def write_episode(result, out: Path) -> list[Path]:
     picture_path = out / "run.png"
     plt.imsave(picture_path, result.env.render())
     return [metrics_path, timing_path, traj_path, coverage_path, picture_path]
+
+
+def side_by_side(pictures: list[Path], titles: list[str], out: Path) -> Path:
+    """Episode pictures next to each other, each under its title (one PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(pictures), figsize=(4.5 * len(pictures), 4.8), dpi=110)
+    for ax, picture, title in zip(np.atleast_1d(axes), pictures, titles, strict=True):
+        ax.imshow(plt.imread(picture))
+        ax.set_title(title, fontsize=10)
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return out
