@@ -230,3 +230,47 @@ def test_the_prediction_observation_env_passes_check_env_and_is_deterministic(so
         assert env.observation_space.contains(obs)
     np.testing.assert_array_equal(*traces)
     assert (traces[0] != 0.5).any() and np.all((traces[0] >= 0) & (traces[0] <= 1))
+
+
+def test_explore_cli_runs_a_prediction_method_and_pictures_sit_side_by_side(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    from scenesense_explore.runners.report import side_by_side
+
+    out = tmp_path / "oracle"
+    cmd = [sys.executable, "-m", "scenesense_explore.cli", "explore", "--house", "9"]
+    cmd += ["--method", "oracle", "--latency", "fixed", "--time-limit", "15", "--quiet"]
+    subprocess.run([*cmd, "--out", str(out)], check=True, capture_output=True, timeout=300)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["prediction"]["source"] == "oracle" and metrics["predictions"] > 0
+    assert "prediction_ms_median" in json.loads((out / "timing.json").read_text())
+    picture = side_by_side([out / "run.png"] * 2, ["a", "b"], tmp_path / "both.png")
+    assert picture.stat().st_size > 0
+
+
+def _episode_bytes(tmp_path, name, method, latency):
+    import subprocess
+    import sys
+
+    out = tmp_path / name
+    cmd = [sys.executable, "-m", "scenesense_explore.cli", "explore", "--house", "9"]
+    cmd += ["--method", method, "--latency", latency, "--time-limit", "8", "--quiet"]
+    subprocess.run([*cmd, "--out", str(out)], check=True, capture_output=True, timeout=300)
+    return (out / "metrics.json").read_bytes(), (out / "trajectory.csv").read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("method", "latency"),
+    [
+        ("oracle", "fixed"),
+        ("heuristic", "zero"),
+        pytest.param("scenesense", "fixed", marks=pytest.mark.slow),
+        pytest.param("scenesense-vote", "zero", marks=pytest.mark.slow),
+    ],
+)
+def test_same_seed_gives_the_same_episode_for_every_prediction_method(tmp_path, method, latency):
+    a = _episode_bytes(tmp_path, "a", method, latency)
+    b = _episode_bytes(tmp_path, "b", method, latency)
+    assert a == b
