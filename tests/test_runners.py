@@ -175,7 +175,7 @@ def test_any_planner_object_drives_the_episode_and_bad_ones_are_refused(closed_r
         EpisodeConfig(method="teleport")
     with pytest.raises(ValueError, match="loop must be one of"):
         LoopConfig(kind="sprint")
-    with pytest.raises(ValueError, match="unknown frontier explorer settings"):
+    with pytest.raises(ValueError, match="unknown FrontierExplorer settings"):
         run_episode(closed_room, EpisodeConfig(planner_settings={"speed": 3}))
 
 

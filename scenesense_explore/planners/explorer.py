@@ -133,20 +133,24 @@ class FrontierExplorer:
         self._version = version
         return self.checker
 
+    config_class: type[ExplorerConfig] = ExplorerConfig
+
     @classmethod
     def from_settings(cls, **settings: Any) -> FrontierExplorer:
-        """The explorer from plain settings (``ExplorerConfig`` fields; ``ompl`` may be a
-        mapping of ``OmplConfig`` fields), as a method preset or a sweep config gives them."""
-        names = {f.name for f in dataclasses.fields(ExplorerConfig)}
+        """The explorer from plain settings (``config_class`` fields; ``ompl`` may be a
+        mapping of ``OmplConfig`` fields, which override the config's default planner), as
+        a method preset or a sweep config gives them."""
+        names = {f.name for f in dataclasses.fields(cls.config_class)}
         unknown = set(settings) - names
         if unknown:
             raise ValueError(
-                f"unknown frontier explorer settings {sorted(unknown)}; valid: {sorted(names)}"
+                f"unknown {cls.__name__} settings {sorted(unknown)}; valid: {sorted(names)}"
             )
         ompl = settings.get("ompl")
         if isinstance(ompl, Mapping):
-            settings = {**settings, "ompl": OmplConfig(**ompl)}
-        return cls(ExplorerConfig(**settings))
+            default = vars(cls.config_class().ompl)
+            settings = {**settings, "ompl": OmplConfig(**{**default, **ompl})}
+        return cls(cls.config_class(**settings))
 
     def still_valid(self, occ_map: OccupancyMap, pose: np.ndarray, plan: Plan) -> bool:
         """The rest of the plan's path (``plan.path``, from the robot) is collision-free in

@@ -17,8 +17,6 @@ with the same OMPL planner and budget: the baseline that isolates the prediction
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -58,25 +56,13 @@ class PredictiveExplorer(FrontierExplorer):
     """Frontier explorer that plans with a ``PredictedLayer`` passed as ``prior``."""
 
     config: PredictiveConfig
+    config_class = PredictiveConfig
 
     def __init__(self, config: PredictiveConfig | None = None) -> None:
         super().__init__(config or PredictiveConfig())
         self.prior: PredictedLayer | None = None
         self._soft: SoftCost | None = None
         self._pred: np.ndarray | None = None
-
-    @classmethod
-    def from_settings(cls, **settings: Any) -> PredictiveExplorer:
-        names = {f.name for f in dataclasses.fields(PredictiveConfig)}
-        unknown = set(settings) - names
-        if unknown:
-            raise ValueError(
-                f"unknown predictive explorer settings {sorted(unknown)}; valid: {sorted(names)}"
-            )
-        ompl = settings.get("ompl")
-        if isinstance(ompl, Mapping):
-            settings = {**settings, "ompl": OmplConfig(**{**vars(SOFT_PLANNER), **ompl})}
-        return cls(PredictiveConfig(**settings))
 
     def plan(self, occ_map: OccupancyMap, pose: np.ndarray, prior: Any = None) -> Plan:
         if prior is not None and not isinstance(prior, PredictedLayer):

@@ -71,9 +71,14 @@ def side_by_side(pictures: list[Path], titles: list[str], out: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(pictures), figsize=(4.5 * len(pictures), 4.8), dpi=110)
-    for ax, picture, title in zip(np.atleast_1d(axes), pictures, titles, strict=True):
-        ax.imshow(plt.imread(picture))
+    images = [plt.imread(p) for p in pictures]
+    aspect = max(im.shape[0] / im.shape[1] for im in images)
+    width = 4.5
+    fig, axes = plt.subplots(
+        1, len(images), figsize=(width * len(images), width * aspect + 0.4), dpi=110
+    )
+    for ax, image, title in zip(np.atleast_1d(axes), images, titles, strict=True):
+        ax.imshow(image)
         ax.set_title(title, fontsize=10)
         ax.axis("off")
     fig.tight_layout()
