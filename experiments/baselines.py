@@ -18,18 +18,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from episodes import LEVELS, figure, mean, run_jobs
+from episodes import MOTION_FIGURES, TIME_FIGURES, figure, mean, run_jobs
 
 METHODS = ("conservative", "optimistic")
 LOOPS = ("stop_and_plan", "receding_horizon")
 FIGURES = (
-    *(f"time_to_{level}_s" for level in LEVELS),
-    "stops",
-    "stop_time_s",
-    "pauses",
-    "pause_time_s",
-    "collisions",
-    "min_clearance_m",
+    *TIME_FIGURES,
+    *MOTION_FIGURES,
     "margin_time_s",
     "path_length_m",
     "planning_ms_median",

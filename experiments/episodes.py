@@ -19,6 +19,9 @@ from pathlib import Path
 import numpy as np
 
 LEVELS = (50, 80, 90)
+TIME_FIGURES = tuple(f"time_to_{level}_s" for level in LEVELS)
+# how the robot moved and how safely: every comparison reports these
+MOTION_FIGURES = ("stops", "stop_time_s", "pauses", "pause_time_s", "collisions", "min_clearance_m")
 
 
 def job_key(job: dict) -> str:

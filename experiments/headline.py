@@ -22,18 +22,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from episodes import LEVELS, figure, run_jobs
+from episodes import MOTION_FIGURES, TIME_FIGURES, figure, run_jobs
 
 FIGURES = (
-    *(f"time_to_{level}_s" for level in LEVELS),
+    *TIME_FIGURES,
     "coverage_at_60s",
     "coverage_at_120s",
-    "stops",
-    "stop_time_s",
-    "pauses",
-    "pause_time_s",
-    "collisions",
-    "min_clearance_m",
+    *MOTION_FIGURES,
     "path_length_m",
     "planning_ms_median",
     "prediction_ms_median",

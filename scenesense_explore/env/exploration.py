@@ -258,7 +258,7 @@ class SceneSenseExploreEnv(gym.Env):
     def _observe(self) -> float:
         x, y, yaw = self.pose
         self.frame = self.camera.render(x, y, yaw, rng=self.np_random)
-        stats = self.map.integrate(self.frame)
+        stats = self.last_scan = self.map.integrate(self.frame)  # what the scan changed
         self.coverage.update(stats.new_keys)
         return stats.newly_observed * self.map_config.voxel_size**3
 

@@ -2,9 +2,10 @@
 
 It lives beside the running map, on the same voxel lattice, and never mixes with it: a voxel
 the map has observed is never in the layer, and leaves it the moment the map observes it
-(``forget_observed``). Predictions of the same voxel made at different times are fused into a
-running mean that weights the newest more, so the layer does not flicker from one prediction
-to the next. Plain numpy, so planners read it without torch.
+(``forget_keys``, with each scan's newly observed keys). Predictions of the same voxel made
+at different times are fused into a running mean that weights the newest more, so the layer
+does not flicker from one prediction to the next. Plain numpy, so planners read it without
+torch.
 """
 
 from __future__ import annotations
@@ -124,8 +125,28 @@ class PredictedLayer:
         self.version += 1
         return int(unknown.sum())
 
+    def forget_keys(self, keys: np.ndarray) -> int:
+        """Drop the voxels with these keys (N, 3): those a scan has just observed
+        (``IntegrationStats.new_keys``), so that each step touches only what changed; returns
+        how many left."""
+        keys = np.asarray(keys, np.int64).reshape(-1, 3)
+        if not self.probability.size or not len(keys):
+            return 0
+        idx = keys - self.lo
+        idx = idx[np.all((idx >= 0) & (idx < np.array(self.shape)), axis=1)]
+        i, j, k = idx.T
+        held = np.isfinite(self.probability[i, j, k])
+        i, j, k = i[held], j[held], k[held]
+        if len(i):
+            self.probability[i, j, k] = np.nan
+            self.agreement[i, j, k] = 0.0
+            self.count[i, j, k] = 0
+            self.version += 1
+        return len(i)
+
     def forget_observed(self, occ_map: OccupancyMap) -> int:
-        """Drop every voxel that the map has observed; returns how many left."""
+        """Drop every voxel that the map has observed (a whole-layer check; a running episode
+        calls ``forget_keys`` with each scan's new keys instead); returns how many left."""
         if not self.probability.size:
             return 0
         observed = occ_map.crop_keys(self.lo, self.shape) != UNKNOWN

@@ -29,7 +29,7 @@ import numpy as np
 from scenesense_explore.env import SceneSenseExploreEnv
 from scenesense_explore.env.robot import RobotConfig, collision_boxes
 from scenesense_explore.houses import House
-from scenesense_explore.mapping import PredictedLayer
+from scenesense_explore.mapping import Costmap2D, PredictedLayer
 from scenesense_explore.metrics import EpisodeRecorder
 from scenesense_explore.planners import (
     METHODS,
@@ -224,6 +224,7 @@ class EpisodeRunner:
         self.candidate_faces: list[np.ndarray] = []  # where the last plan's best goals look
         self.through_prediction = False  # the path followed crossed predicted space
         self.wrong_prediction_replans = 0
+        self._costmap: tuple[int, Costmap2D] | None = None  # (layer version, band costmap)
         prediction = config.prediction_config()
         if prediction is not None:
             self.layer = PredictedLayer(self.env.map.voxel_size, prediction.newest_weight)
@@ -255,7 +256,7 @@ class EpisodeRunner:
         if self._record_pose is not None:
             self._record_pose(pose, env.map.voxel_size)
         if self.layer is not None:
-            self.layer.forget_observed(env.map)
+            self.layer.forget_keys(env.last_scan.new_keys)
             centers = [pose[:2], *self.candidate_faces]
             self.worker.step(env.map, env.sim_time, centers)
         self.rec.step(self.info, env.robot.speed, waiting, spinning)
@@ -407,9 +408,15 @@ class EpisodeRunner:
         length = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
         along = np.linspace(0.0, length[-1], n)
         xy = np.column_stack([np.interp(along, length, path[:, k]) for k in (0, 1)])
-        robot = self.robot
-        cost = self.layer.costmap(robot.clearance, robot.clearance + robot.height)
-        return bool(np.isfinite(cost.at(xy)).any())
+        return bool(np.isfinite(self.band_costmap().at(xy)).any())
+
+    def band_costmap(self) -> Costmap2D:
+        """The predicted layer over the robot's body band, rebuilt only when it changed."""
+        if self._costmap is None or self._costmap[0] != self.layer.version:
+            robot = self.robot
+            band = self.layer.costmap(robot.clearance, robot.clearance + robot.height)
+            self._costmap = (self.layer.version, band)
+        return self._costmap[1]
 
     def look_done(self, plan: Plan) -> None:
         """The robot faces the plan's point: tell the planner, then plan again."""
@@ -438,8 +445,7 @@ class EpisodeRunner:
 
     def show_predicted(self) -> None:
         """The columns predicted occupied in the robot's band, for the pictures."""
-        robot = self.robot
-        costmap = self.layer.costmap(robot.clearance, robot.clearance + robot.height)
+        costmap = self.band_costmap()
         cells = np.argwhere(np.nan_to_num(costmap.cost) >= 0.5)
         self.env.overlays["predicted"] = costmap.origin + (cells + 0.5) * costmap.resolution
 

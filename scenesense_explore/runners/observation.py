@@ -77,7 +77,7 @@ class PredictedLayerObservation(gym.Wrapper):
     def _with_prediction(self, obs: dict) -> dict:
         base = self.env.unwrapped
         pose = base.robot.pose
-        self.layer.forget_observed(base.map)
+        self.layer.forget_keys(base.last_scan.new_keys)
         self.worker.step(base.map, base.sim_time, [pose[:2]])
         key = base.map.crop_first_key(pose[:2], WINDOW_SHAPE)
         state = base.map.crop_keys(key, WINDOW_SHAPE)
