@@ -266,6 +266,49 @@ def cmd_predict_ablation(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Run every episode of a sweep config not yet in its output folder, then report."""
+    from scenesense_explore.runners.sweep import SweepConfig, run_sweep
+    from scenesense_explore.runners.sweep_report import write_report
+
+    config = SweepConfig.from_toml(args.config)
+    out = args.out or Path("runs/sweeps") / args.config.stem
+    try:
+        outcome = run_sweep(
+            config,
+            out,
+            backend=args.backend,
+            workers=args.workers,
+            address=args.address,
+            force=args.force,
+            retry_failed=args.retry_failed,
+            measured_workers=args.measured_workers,
+        )
+    except KeyboardInterrupt:
+        print(
+            f"\ninterrupted: finished episodes are kept in {out}; rerun the same command to resume",
+            file=sys.stderr,
+        )
+        return 130
+    print(
+        f"{len(outcome.rows)} episodes in {out} ({outcome.ran} run now, {outcome.skipped} "
+        f"already done, {outcome.failed} failed)"
+    )
+    if not args.no_report:
+        paths = write_report(out)
+        print(f"report: {paths[0]}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Write a sweep folder's report, summaries and plots."""
+    from scenesense_explore.runners.sweep_report import write_report
+
+    paths = write_report(args.results, args.out)
+    print(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
 CLI_PRESETS = ("lean", "paper")
 
 
@@ -274,6 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     from scenesense_explore.houses.loading import UpAxis
     from scenesense_explore.planners import GOAL_RULES, PLANNERS, method_names, planner_names
     from scenesense_explore.runners import LATENCY_KINDS, LOOPS
+    from scenesense_explore.runners.sweep import BACKENDS
 
     parser = argparse.ArgumentParser(
         prog="scenesense-explore",
@@ -404,6 +448,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("experiments/results/predictor"))
     p.set_defaults(func=cmd_predict_ablation)
+
+    p = sub.add_parser("sweep", help="houses x seeds x methods x latencies, resumable")
+    p.add_argument("config", type=Path, help="a sweep TOML (see experiments/baselines.toml)")
+    p.add_argument("--out", type=Path, default=None, help="default runs/sweeps/CONFIG_NAME")
+    p.add_argument("--workers", type=int, default=2, help="episodes at a time")
+    p.add_argument(
+        "--measured-workers",
+        type=int,
+        default=1,
+        help="episodes at a time under measured latency (wall-clock planning time)",
+    )
+    p.add_argument("--backend", choices=BACKENDS, default=BACKENDS[0])
+    p.add_argument("--address", default=None, help="ray: a running cluster (default: local)")
+    p.add_argument("--force", action="store_true", help="accept a changed config in --out")
+    p.add_argument("--retry-failed", action="store_true", help="run failed episodes again")
+    p.add_argument("--no-report", action="store_true", help="skip the report at the end")
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("report", help="report a sweep folder: report.md, plots, summary.json")
+    p.add_argument("results", type=Path, help="the sweep's output folder")
+    p.add_argument("--out", type=Path, default=None, help="default: the results folder")
+    p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("demo", help="run the main job on the default test house")
     p.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder")

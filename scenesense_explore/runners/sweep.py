@@ -1,0 +1,517 @@
+"""Sweeps: houses x episode seeds x methods x latency models, one process per episode, on a
+local process pool or on Ray, appended to a results file as episodes finish so that a killed
+sweep resumes where it stopped and ends with the rows an uninterrupted one would have.
+
+A sweep is described by a TOML file (see ``SweepConfig.from_dict`` and
+``experiments/baselines.toml``). Every episode becomes a job, a plain JSON-able dict, and every
+finished job a row of ``episodes.jsonl`` keyed by (house, seed, method, latency model).
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import subprocess
+import time
+import tomllib
+import traceback
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from scenesense_explore.runners.latency import LATENCY_KINDS
+
+BACKENDS = ("local", "ray")
+RESULTS_FILE = "episodes.jsonl"
+CONFIG_FILE = "sweep.json"
+# wall-clock figures of this machine: not part of an episode's result
+TIMING_PREFIXES = ("planning_ms", "prediction_ms")
+MESH_OPTIONS = ("allow_non_manifold", "up_axis", "unit_scale")
+
+
+class SweepConfigError(ValueError):
+    """A sweep config that cannot run, or that differs from the one its folder was made by."""
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """One method of a sweep: a registered preset (``method``, default the name) with planner
+    ``settings``, ``loop`` and ``prediction`` overrides, compared against ``reference``
+    (default: the sweep's)."""
+
+    name: str
+    method: str
+    planner: str | None = None
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    loop: Mapping[str, Any] = field(default_factory=dict)
+    prediction: Mapping[str, Any] = field(default_factory=dict)
+    reference: str | None = None
+
+
+@dataclass(frozen=True)
+class LatencySpec:
+    """How compute becomes simulated time: ``kind`` (``zero``, ``measured``, ``fixed``);
+    under ``fixed``, ``planning_s`` per plan and ``prediction_s`` per prediction (seconds;
+    None: the method's own ``PredictionConfig.fixed_latency_s``)."""
+
+    name: str
+    kind: str
+    planning_s: float = 0.1
+    prediction_s: float | None = None
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """Houses (procedural seeds or mesh paths) x episode ``seeds`` x ``methods`` x
+    ``latencies``. Seconds."""
+
+    houses: tuple[int | str, ...]
+    seeds: tuple[int, ...]
+    methods: tuple[MethodSpec, ...]
+    latencies: tuple[LatencySpec, ...]
+    time_limit_s: float = 300.0
+    coverage_target: float = 0.95
+    reference: str | None = None  # default: the first method
+    loop: Mapping[str, Any] = field(default_factory=dict)  # every method's, under its own
+    planner: Mapping[str, Any] = field(default_factory=dict)  # planner settings for all
+    mesh: Mapping[str, Any] = field(default_factory=dict)  # options for mesh houses
+
+    def __post_init__(self) -> None:
+        names = [m.name for m in self.methods]
+        for what, values in (("method", names), ("latency", [x.name for x in self.latencies])):
+            if not values:
+                raise SweepConfigError(f"a sweep needs at least one {what}")
+            if len(set(values)) != len(values):
+                raise SweepConfigError(f"{what} names must be unique, got {values}")
+        if not self.houses or not self.seeds:
+            raise SweepConfigError("a sweep needs at least one house and one seed")
+        for ref in [self.reference, *(m.reference for m in self.methods)]:
+            if ref is not None and ref not in names:
+                raise SweepConfigError(f"reference {ref!r} is not a method of the sweep")
+        bad = set(self.mesh) - set(MESH_OPTIONS)
+        if bad:
+            raise SweepConfigError(f"unknown mesh options {sorted(bad)}; known: {MESH_OPTIONS}")
+        if self.time_limit_s <= 0:
+            raise SweepConfigError("time_limit_s must be > 0 seconds")
+        for latency in self.latencies:
+            if latency.kind not in LATENCY_KINDS:
+                raise SweepConfigError(
+                    f"latency {latency.name!r}: kind must be one of {LATENCY_KINDS}"
+                )
+        for job in self.jobs():  # every episode config is valid before anything runs
+            try:
+                episode_config(job)
+            except (ValueError, TypeError, KeyError) as exc:
+                raise SweepConfigError(f"method {job['name']!r}: {exc}") from exc
+
+    @property
+    def reference_method(self) -> str:
+        return self.reference or self.methods[0].name
+
+    def reference_of(self, method: str) -> str:
+        spec = next(m for m in self.methods if m.name == method)
+        return spec.reference or self.reference_method
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> SweepConfig:
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise SweepConfigError(f"cannot read sweep config {path}: {exc}") from exc
+        return cls.from_dict(data)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> SweepConfig:
+        """From the TOML layout::
+
+        time_limit_s = 300          # simulated seconds per episode
+        reference = "optimistic"    # paired differences are against this method
+        seeds = 3                   # episode seeds 0..2, or a list
+        [houses]                    # split + count, seeds = [...], and/or paths = [...]
+        split = "test"
+        count = 10
+        [loop]                      # LoopConfig fields for every method
+        [planner]                   # planner settings for every method
+        [[latency]]                 # name, kind, planning_s, prediction_s
+        [[methods]]                 # name, method, planner, settings, loop, prediction
+        """
+        from scenesense_explore.houses import seeds_for
+
+        known = {"time_limit_s", "coverage_target", "reference", "seeds", "houses", "loop"}
+        known |= {"planner", "latency", "methods"}
+        unknown = set(data) - known
+        if unknown:
+            raise SweepConfigError(f"unknown sweep config keys {sorted(unknown)}")
+        spec = dict(data.get("houses", {}))
+        mesh = spec.pop("mesh", {})
+        houses: list[int | str] = []
+        if "split" in spec or "count" in spec:
+            try:
+                houses += seeds_for(spec.pop("split", "test"), int(spec.pop("count", 1)))
+            except ValueError as exc:
+                raise SweepConfigError(f"[houses]: {exc}") from exc
+        houses += [int(s) for s in spec.pop("seeds", [])]
+        houses += [str(p) for p in spec.pop("paths", [])]
+        if spec:
+            raise SweepConfigError(f"unknown [houses] keys {sorted(spec)}")
+        seeds = data.get("seeds", 1)
+        seeds = tuple(range(seeds)) if isinstance(seeds, int) else tuple(int(s) for s in seeds)
+        try:
+            methods = tuple(
+                MethodSpec(**{"method": m.get("name"), **m}) for m in data.get("methods", [])
+            )
+            latencies = tuple(LatencySpec(**x) for x in data.get("latency", []))
+        except TypeError as exc:
+            raise SweepConfigError(f"[[methods]] or [[latency]]: {exc}") from exc
+        return cls(
+            houses=tuple(houses),
+            seeds=seeds,
+            methods=methods,
+            latencies=latencies,
+            time_limit_s=float(data.get("time_limit_s", 300.0)),
+            coverage_target=float(data.get("coverage_target", 0.95)),
+            reference=data.get("reference"),
+            loop=data.get("loop", {}),
+            planner=data.get("planner", {}),
+            mesh=mesh,
+        )
+
+    def to_dict(self) -> dict:
+        """The config as plain JSON (what the results folder records)."""
+        return json.loads(json.dumps(asdict(self)))
+
+    def jobs(self) -> list[dict]:
+        """Every episode of the sweep, latency models outermost so each model's results
+        arrive together."""
+        return [
+            self._job(house, seed, method, latency)
+            for latency in self.latencies
+            for house in self.houses
+            for seed in self.seeds
+            for method in self.methods
+        ]
+
+    def _job(self, house: int | str, seed: int, method: MethodSpec, latency: LatencySpec):
+        from scenesense_explore.planners import METHODS
+
+        predicts = method.method in METHODS and (
+            METHODS[method.method].prediction is not None or bool(method.prediction)
+        )
+        prediction = dict(method.prediction) if predicts else {}
+        if predicts and latency.kind == "fixed" and latency.prediction_s is not None:
+            prediction = {"fixed_latency_s": latency.prediction_s, **prediction}
+        return {
+            "name": method.name,
+            "house": house,
+            "seed": seed,
+            "method": method.method,
+            "planner": method.planner,
+            "planner_settings": _merge(self.planner, method.settings),
+            "loop": {**self.loop, **method.loop},
+            "latency_model": latency.name,
+            "latency": {"kind": latency.kind, "fixed_s": latency.planning_s},
+            "prediction": prediction,
+            "time_limit_s": self.time_limit_s,
+            "coverage_target": self.coverage_target,
+            "mesh": dict(self.mesh) if isinstance(house, str) else {},
+        }
+
+
+def _merge(base: Mapping, over: Mapping) -> dict:
+    """``over`` on top of ``base``, nested tables merged key by key."""
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+# ---------------------------------------------------------------------- one episode
+def job_key(job: Mapping) -> str:
+    """The identity of a job: every setting (two jobs with one key are the same episode)."""
+    return json.dumps(job, sort_keys=True)
+
+
+def row_key(row: Mapping) -> tuple:
+    """(house, seed, method, latency model) of a results row."""
+    job = row["job"]
+    return (job["house"], job["seed"], job.get("name", job["method"]), job.get("latency_model"))
+
+
+def episode_config(job: Mapping):
+    from scenesense_explore.runners.episode import EpisodeConfig, LoopConfig
+    from scenesense_explore.runners.latency import LatencyModel
+
+    loop = {k: tuple(v) if isinstance(v, list) else v for k, v in job.get("loop", {}).items()}
+    return EpisodeConfig(
+        seed=job["seed"],
+        method=job["method"],
+        planner=job.get("planner"),
+        planner_settings=job.get("planner_settings", {}),
+        loop=LoopConfig(**loop),
+        latency=LatencyModel(**job["latency"]),
+        time_limit_s=job["time_limit_s"],
+        coverage_target=job.get("coverage_target", EpisodeConfig.coverage_target),
+        prediction=job.get("prediction", {}),
+    )
+
+
+def run_job(job: Mapping) -> dict:
+    """One episode, in a fresh process (OMPL seeds its random stream once per process).
+    An episode that raises becomes a row with its error and traceback."""
+    from scenesense_explore.houses import make_house
+    from scenesense_explore.runners.episode import run_episode
+
+    t0 = time.perf_counter()
+    job = dict(job)
+    row: dict[str, Any] = {"job": job, "code_version": job.pop("code_version", None)}
+    try:
+        house = make_house(job["house"], **job.get("mesh", {}))
+        result = run_episode(house, episode_config(job))
+        metrics = dict(result.metrics)
+        metrics.pop("settings")
+        timing = {k: metrics.pop(k) for k in list(metrics) if k.startswith(TIMING_PREFIXES)}
+        row.update(metrics=metrics, coverage=coverage_trace(result), timing=timing)
+        row.update(error=None, traceback=None)
+    except Exception as exc:  # failures are data: the sweep goes on
+        row.update(metrics=None, coverage=None, timing={}, error=repr(exc))
+        row["traceback"] = traceback.format_exc()
+    row["timing"]["wall_s"] = round(time.perf_counter() - t0, 3)
+    return row
+
+
+def coverage_trace(result, period_s: float = 1.0) -> list[float]:
+    """Coverage at every whole ``period_s`` of simulated time, for coverage-over-time plots."""
+    traj = result.trajectory()
+    times = np.arange(0.0, traj[-1, 0] + 1e-9, period_s)
+    idx = np.searchsorted(traj[:, 0], times, side="right") - 1
+    return [round(float(c), 4) for c in traj[np.maximum(idx, 0), 4]]
+
+
+# ---------------------------------------------------------------------- results file
+def read_rows(path: Path) -> list[dict]:
+    """Every complete row of a results file (a line cut by a kill is skipped)."""
+    if not path.exists():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        if line.strip():
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue
+    return rows
+
+
+def append_row(path: Path, row: Mapping) -> None:
+    """Append one row as one write of one line, flushed to disk before returning."""
+    data = (json.dumps(row) + "\n").encode()
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, data)
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def drop_partial_line(path: Path) -> None:
+    """Cut a last line left half-written by a kill, so the next row starts on its own line."""
+    if not path.exists() or path.stat().st_size == 0:
+        return
+    data = path.read_bytes()
+    if not data.endswith(b"\n"):
+        with path.open("r+b") as fh:
+            fh.truncate(data.rfind(b"\n") + 1)
+
+
+def latest_rows(rows: Iterable[Mapping]) -> dict[str, dict]:
+    """The last row of every job (a retried failure replaces the failed row)."""
+    return {job_key(r["job"]): dict(r) for r in rows}
+
+
+def code_version() -> dict:
+    """The package version and, in a git checkout, the commit and whether it had edits."""
+    from scenesense_explore import __version__
+
+    here = Path(__file__).resolve().parent
+    version: dict[str, Any] = {"package": __version__, "commit": None, "dirty": None}
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
+        )
+        if commit.returncode == 0:
+            status = subprocess.run(
+                ["git", "-C", str(here), "status", "--porcelain", "--", "."],
+                capture_output=True,
+                text=True,
+                timeout=5,
+            )
+            version.update(commit=commit.stdout.strip(), dirty=bool(status.stdout.strip()))
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return version
+
+
+# ---------------------------------------------------------------------- backends
+def _local(jobs: list[dict], workers: int, address: str | None) -> Iterator[dict]:
+    """A spawn process pool, one fresh process per episode."""
+    if address is not None:
+        raise SweepConfigError("--address is for the ray backend")
+    with mp.get_context("spawn").Pool(workers, maxtasksperchild=1) as pool:
+        try:
+            yield from pool.imap_unordered(run_job, jobs)
+        except BaseException:
+            pool.terminate()
+            raise
+
+
+def _ray(jobs: list[dict], workers: int, address: str | None) -> Iterator[dict]:
+    """Ray tasks, each in a fresh worker process (``max_calls=1``), at most ``workers`` in
+    flight; on ``address`` (a running cluster) or a local Ray instance of ``workers`` CPUs."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise SweepConfigError(
+            "the ray backend needs Ray: pip install -e '.[ray]' (make install does)"
+        ) from exc
+    import logging
+
+    started = not ray.is_initialized()
+    if started:
+        ray.init(
+            address=address,
+            num_cpus=None if address else workers,
+            include_dashboard=False,
+            log_to_driver=False,
+            logging_level=logging.WARNING,
+            configure_logging=False,
+        )
+    task = ray.remote(num_cpus=1, max_calls=1)(run_job)
+    queue, in_flight = list(jobs), []
+    try:
+        while queue or in_flight:
+            while queue and len(in_flight) < workers:
+                in_flight.append(task.remote(queue.pop(0)))
+            done, in_flight = ray.wait(in_flight, num_returns=1)
+            yield ray.get(done[0])
+    finally:
+        for ref in in_flight:  # interrupted: stop what is still running
+            ray.cancel(ref, force=True)
+        if started:
+            ray.shutdown()
+
+
+_BACKENDS: dict[str, Callable[[list[dict], int, str | None], Iterator[dict]]] = {
+    "local": _local,
+    "ray": _ray,
+}
+
+
+# ---------------------------------------------------------------------- the sweep
+@dataclass
+class SweepOutcome:
+    rows: list[dict]  # one per job of the config, in config order
+    ran: int  # episodes run by this call
+    failed: int  # rows with an error, of all rows
+
+    @property
+    def skipped(self) -> int:
+        return len(self.rows) - self.ran
+
+
+def prepare_folder(config: SweepConfig, out: Path, force: bool = False) -> Path:
+    """Record ``config`` in ``out`` (or check it is the one recorded); the results path."""
+    out.mkdir(parents=True, exist_ok=True)
+    recorded, current = out / CONFIG_FILE, config.to_dict()
+    if recorded.exists() and not force:
+        before = json.loads(recorded.read_text())
+        if before != current:
+            changed = sorted(
+                k for k in set(before) | set(current) if before.get(k) != current.get(k)
+            )
+            raise SweepConfigError(
+                f"{out} holds a sweep with a different config (changed: {', '.join(changed)}); "
+                "use another output folder, or --force to keep the rows of jobs that are "
+                "unchanged and run the new config"
+            )
+    recorded.write_text(json.dumps(current, indent=2))
+    results = out / RESULTS_FILE
+    drop_partial_line(results)
+    return results
+
+
+def run_sweep(
+    config: SweepConfig,
+    out: str | Path,
+    backend: str = "local",
+    workers: int = 2,
+    address: str | None = None,
+    force: bool = False,
+    retry_failed: bool = False,
+    progress: bool = True,
+    measured_workers: int = 1,
+) -> SweepOutcome:
+    """Run the jobs of ``config`` not yet in ``out``'s results file; every finished episode
+    is appended as it arrives. Jobs under ``measured`` latency (charged at this machine's
+    wall clock) run ``measured_workers`` at a time, after the others, so that parallel
+    episodes do not slow each other's planning. Returns the rows of every job of the config."""
+    from tqdm import tqdm
+
+    if backend not in BACKENDS:
+        raise SweepConfigError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if workers < 1 or measured_workers < 1:
+        raise SweepConfigError("--workers and --measured-workers must be >= 1")
+    results = prepare_folder(config, Path(out), force)
+    done = latest_rows(read_rows(results))
+    if retry_failed:
+        done = {k: r for k, r in done.items() if r["error"] is None}
+    jobs = config.jobs()
+    todo = [j for j in jobs if job_key(j) not in done]
+    version = code_version()
+    failed = sum(done[job_key(j)]["error"] is not None for j in jobs if job_key(j) in done)
+    passes = [
+        ([j for j in todo if j["latency"]["kind"] != "measured"], workers),
+        ([j for j in todo if j["latency"]["kind"] == "measured"], measured_workers),
+    ]
+    bar = tqdm(total=len(todo), desc=f"sweep ({backend})", unit="ep", disable=not progress)
+    bar.set_postfix(failed=failed, skipped=len(jobs) - len(todo))
+    try:
+        for batch, n in passes:
+            if not batch:
+                continue
+            tagged = [{**j, "code_version": version} for j in batch]
+            for row in _BACKENDS[backend](tagged, n, address):
+                append_row(results, row)
+                done[job_key(row["job"])] = row
+                failed += row["error"] is not None
+                bar.update(1)
+                bar.set_postfix(failed=failed, skipped=len(jobs) - len(todo))
+    finally:
+        bar.close()
+    return SweepOutcome([done[job_key(j)] for j in jobs], len(todo), failed)
+
+
+def load_results(folder: str | Path) -> tuple[SweepConfig, list[dict]]:
+    """A sweep folder's config and the latest row of each of its jobs, in config order."""
+    folder = Path(folder)
+    recorded = folder / CONFIG_FILE
+    if not recorded.exists():
+        raise SweepConfigError(f"{folder} is not a sweep folder (no {CONFIG_FILE})")
+    data = json.loads(recorded.read_text())
+    config = SweepConfig(
+        houses=tuple(data["houses"]),
+        seeds=tuple(data["seeds"]),
+        methods=tuple(MethodSpec(**m) for m in data["methods"]),
+        latencies=tuple(LatencySpec(**x) for x in data["latencies"]),
+        **{k: data[k] for k in ("time_limit_s", "coverage_target", "reference", "loop")},
+        **{k: data[k] for k in ("planner", "mesh")},
+    )
+    done = latest_rows(read_rows(folder / RESULTS_FILE))
+    return config, [done[job_key(j)] for j in config.jobs() if job_key(j) in done]

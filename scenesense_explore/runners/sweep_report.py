@@ -1,0 +1,325 @@
+"""A sweep's report: ``report.md`` with means and 95 % bootstrap intervals per method and
+latency model, paired differences against each method's reference, plots, and
+``summary.json`` (the figures the headline experiment reads)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from scenesense_explore.metrics import COVERAGE_LEVELS, bootstrap_mean_ci, paired_difference_ci
+from scenesense_explore.runners.sweep import SweepConfig, load_results, row_key
+
+LEVEL_FIGURES = tuple(f"time_to_{int(level * 100)}_s" for level in COVERAGE_LEVELS)
+COVERAGE_TIMES_S = (30, 60, 120, 240)  # coverage at these simulated times, within the limit
+EVENT_FIGURES = ("stops", "stop_time_s", "pauses", "pause_time_s", "collisions")
+REPORT_FIGURES = (*EVENT_FIGURES, "path_length_m", "planning_ms_median")
+SUMMARY_KEYS = ("time_to_80_s", "time_to_90_s", *EVENT_FIGURES)
+RATIO_FIGURES = ("time_to_90_s", "stop_time_s")  # also given as ratios against the reference
+
+
+def episode_value(row: Mapping, key: str, time_limit_s: float) -> float:
+    """One episode's figure. A coverage level never reached counts at the time limit;
+    ``coverage_at_<t>s`` reads the coverage trace (its last value once the episode ended)."""
+    if key.startswith("coverage_at_"):
+        t = int(key.removeprefix("coverage_at_").removesuffix("s"))
+        trace = row["coverage"]
+        return float(trace[min(t, len(trace) - 1)])
+    source = row["timing"] if key.startswith("planning_ms") else row["metrics"]
+    value = source.get(key)
+    if value is None:
+        return float(time_limit_s) if key.startswith("time_to_") else float("nan")
+    return float(value)
+
+
+def figures_for(config: SweepConfig) -> tuple[str, ...]:
+    times = tuple(f"coverage_at_{t}s" for t in COVERAGE_TIMES_S if t <= config.time_limit_s)
+    return (*LEVEL_FIGURES, *times, *REPORT_FIGURES)
+
+
+def summarise(config: SweepConfig, rows: Sequence[Mapping], latency: str) -> dict:
+    """Per method under one latency model: episodes, failures, mean and 95 % interval of
+    every figure, episodes not reaching each level, and paired differences (same house and
+    seed) against the method's reference."""
+    figures = figures_for(config)
+    ours = [r for r in rows if r["job"].get("latency_model") == latency]
+    by_method: dict[str, dict[tuple, Mapping]] = {m.name: {} for m in config.methods}
+    failed = dict.fromkeys(by_method, 0)
+    for r in ours:
+        name = r["job"]["name"]
+        if r["error"] is not None:
+            failed[name] += 1
+        else:
+            by_method[name][row_key(r)[:2]] = r
+    limit = config.time_limit_s
+    out: dict = {
+        "latency_model": latency,
+        "reference": config.reference_method,
+        "time_limit_s": limit,
+        "episodes": len(ours),
+        "failed": sum(failed.values()),
+        "methods": {},
+    }
+    for name, episodes in by_method.items():
+        stats: dict = {"episodes": len(episodes), "failed": failed[name], "ci95": {}}
+        for key in figures:
+            x = np.array([episode_value(r, key, limit) for r in episodes.values()], float)
+            x = x[np.isfinite(x)]
+            if len(x) == 0:
+                stats[key], stats["ci95"][key] = None, None
+                continue
+            mu, lo, hi = bootstrap_mean_ci(x)
+            stats[key], stats["ci95"][key] = mu, [lo, hi]
+        for key in LEVEL_FIGURES:
+            reached = [r["metrics"][key] is not None for r in episodes.values()]
+            stats[f"not_reaching_{key.split('_')[2]}"] = int(len(reached) - sum(reached))
+        reference = config.reference_of(name)
+        if reference != name:
+            stats["vs_reference"] = _paired(by_method[reference], episodes, figures, limit)
+            stats["vs_reference"]["method"] = reference
+        out["methods"][name] = stats
+    return out
+
+
+def _paired(reference: Mapping, method: Mapping, figures: Sequence[str], limit: float) -> dict:
+    """Paired differences method - reference (and ratios for ``RATIO_FIGURES``)."""
+    from scenesense_explore.metrics import paired_ratio_ci
+
+    shared = sorted(set(reference) & set(method))
+    out: dict = {"pairs": len(shared)}
+    for key in figures:
+        new = np.array([episode_value(method[k], key, limit) for k in shared], float)
+        old = np.array([episode_value(reference[k], key, limit) for k in shared], float)
+        keep = np.isfinite(new) & np.isfinite(old)
+        if not keep.any():
+            out[key] = None
+            continue
+        d, lo, hi = paired_difference_ci(new[keep], old[keep])
+        out[key] = {"difference": d, "ci95": [lo, hi]}
+        if key in RATIO_FIGURES:
+            r, rlo, rhi = paired_ratio_ci(new[keep], old[keep])
+            out[key].update(ratio=r, ratio_ci95=[rlo, rhi])
+    return out
+
+
+def write_report(folder: str | Path, out: str | Path | None = None) -> list[Path]:
+    """Write ``report.md``, ``summary.json`` (and ``summary_<model>.json`` per latency
+    model) and the plots for the sweep in ``folder``; returns the paths written."""
+    folder = Path(folder)
+    out = Path(out) if out is not None else folder
+    out.mkdir(parents=True, exist_ok=True)
+    config, rows = load_results(folder)
+    if not rows:
+        raise ValueError(f"{folder} has no finished episodes yet: run the sweep first")
+    written, lines = [], [f"# Sweep report: {folder.name}", ""]
+    lines += _preamble(config, rows)
+    for i, latency in enumerate(x.name for x in config.latencies):
+        summary = summarise(config, rows, latency)
+        path = out / f"summary_{latency}.json"
+        path.write_text(json.dumps(summary, indent=2))
+        written.append(path)
+        if i == 0:
+            (out / "summary.json").write_text(json.dumps(summary, indent=2))
+            written.append(out / "summary.json")
+        plots = write_plots(config, rows, summary, out)
+        written += plots
+        lines += _latency_section(config, summary, [p.name for p in plots])
+    failures = [r for r in rows if r["error"] is not None]
+    if failures:
+        lines += ["## Failed episodes", "", "| house | seed | method | latency | error |"]
+        lines += ["|---|---|---|---|---|"]
+        for r in failures:
+            house, seed, name, latency = row_key(r)
+            lines.append(f"| {house} | {seed} | {name} | {latency} | `{r['error'][:120]}` |")
+        lines.append("")
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    return [out / "report.md", *written]
+
+
+def _preamble(config: SweepConfig, rows: Sequence[Mapping]) -> list[str]:
+    versions = sorted({json.dumps(r.get("code_version"), sort_keys=True) for r in rows})
+    expected = len(config.jobs())
+    return [
+        f"{len(rows)} of {expected} episodes finished, "
+        f"{sum(r['error'] is not None for r in rows)} failed; {len(config.houses)} houses x "
+        f"{len(config.seeds)} seeds; time limit {config.time_limit_s:g} s; code "
+        + ", ".join(f"`{v}`" for v in versions)
+        + ".",
+        "",
+        "Means with 95 % percentile-bootstrap intervals over episodes. A coverage level never "
+        "reached counts at the time limit (the count of such episodes is given). Paired "
+        "differences resample (house, seed) pairs shared with the reference.",
+        "",
+    ]
+
+
+def _cell(value, interval, digits: int = 3) -> str:
+    if value is None:
+        return "-"
+    return f"{value:.{digits}g} [{interval[0]:.{digits}g}, {interval[1]:.{digits}g}]"
+
+
+def _latency_section(config: SweepConfig, summary: Mapping, plots: Sequence[str]) -> list[str]:
+    """Figures as rows and methods as columns, then the paired differences likewise."""
+    figures = figures_for(config)
+    methods = summary["methods"]
+    names = list(methods)
+    lines = [
+        f"## Latency model `{summary['latency_model']}`",
+        "",
+        "| figure | " + " | ".join(names) + " |",
+        "|---|" + "---|" * len(names),
+        "| episodes (failed) | "
+        + " | ".join(f"{s['episodes']} ({s['failed']})" for s in methods.values())
+        + " |",
+    ]
+    lines += [
+        f"| not reaching {level} % | "
+        + " | ".join(str(s[f"not_reaching_{level}"]) for s in methods.values())
+        + " |"
+        for level in (50, 80, 90)
+    ]
+    lines += [
+        f"| {key} | " + " | ".join(_cell(s[key], s["ci95"][key]) for s in methods.values()) + " |"
+        for key in figures
+    ]
+    paired = {n: s["vs_reference"] for n, s in methods.items() if "vs_reference" in s}
+    if paired:
+        lines += [
+            "",
+            "Paired differences, method - reference (same house and seed), and ratios "
+            "method / reference:",
+            "",
+            "| figure | " + " | ".join(f"{n} - {p['method']}" for n, p in paired.items()) + " |",
+            "|---|" + "---|" * len(paired),
+            "| pairs | " + " | ".join(str(p["pairs"]) for p in paired.values()) + " |",
+        ]
+        for key in figures:
+            cells = [
+                _cell(p[key]["difference"], p[key]["ci95"]) if p[key] else "-"
+                for p in paired.values()
+            ]
+            lines.append(f"| {key} | " + " | ".join(cells) + " |")
+        for key in RATIO_FIGURES:
+            cells = [
+                _cell(p[key]["ratio"], p[key]["ratio_ci95"]) if p[key] else "-"
+                for p in paired.values()
+            ]
+            lines.append(f"| ratio {key} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines += [f"![{p}]({p})" for p in plots]
+    lines.append("")
+    return lines
+
+
+# ---------------------------------------------------------------------- plots
+def write_plots(
+    config: SweepConfig, rows: Sequence[Mapping], summary: Mapping, out: Path
+) -> list[Path]:
+    """Coverage over time, events per method and time to 90 % per house (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    latency = summary["latency_model"]
+    ours = [r for r in rows if r["job"].get("latency_model") == latency and r["error"] is None]
+    names = [m.name for m in config.methods]
+    colors = {n: plt.cm.tab10(i % 10) for i, n in enumerate(names)}
+    paths = []
+
+    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
+    t = np.arange(int(config.time_limit_s) + 1)
+    for name in names:
+        traces = [r["coverage"] for r in ours if r["job"]["name"] == name]
+        if not traces:
+            continue
+        curves = np.array(
+            [np.pad(c, (0, max(0, len(t) - len(c))), mode="edge")[: len(t)] for c in traces]
+        )
+        mu, lo, hi = mean_band(curves)
+        ax.plot(t, 100 * mu, color=colors[name], label=f"{name} ({len(traces)})")
+        ax.fill_between(t, 100 * lo, 100 * hi, color=colors[name], alpha=0.18, lw=0)
+    ax.set(
+        xlabel="simulated time (s)",
+        ylabel="coverage (%)",
+        ylim=(0, 100),
+        title=f"Coverage over time ({latency} latency): mean, band = 95 % interval",
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    paths.append(_save(fig, out / f"coverage_{latency}.png"))
+
+    panels = ("stops", "pauses", "collisions")
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.4 * len(panels), 3.6), dpi=110)
+    for ax, key in zip(axes, panels, strict=True):
+        stats = [summary["methods"][n] for n in names]
+        means = [s[key] if s[key] is not None else 0.0 for s in stats]
+        err = np.array(
+            [
+                [m - s["ci95"][key][0], s["ci95"][key][1] - m] if s[key] is not None else [0, 0]
+                for m, s in zip(means, stats, strict=True)
+            ]
+        ).T
+        ax.bar(range(len(names)), means, yerr=err, color=[colors[n] for n in names], capsize=3)
+        ax.set_xticks(range(len(names)), names, rotation=35, ha="right", fontsize=8)
+        ax.set_title(f"{key} per episode")
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle(f"Means with 95 % intervals ({latency} latency)", fontsize=10)
+    fig.tight_layout()
+    paths.append(_save(fig, out / f"events_{latency}.png"))
+
+    fig, ax = plt.subplots(figsize=(max(6, 0.7 * len(config.houses) + 2), 4), dpi=110)
+    houses = list(config.houses)
+    width = 0.8 / max(1, len(names))
+    for i, name in enumerate(names):
+        for j, house in enumerate(houses):
+            eps = [r for r in ours if r["job"]["name"] == name and r["job"]["house"] == house]
+            if not eps:
+                continue
+            values = [episode_value(r, "time_to_90_s", config.time_limit_s) for r in eps]
+            reached = [r["metrics"]["time_to_90_s"] is not None for r in eps]
+            x = j - 0.4 + width * (i + 0.5)
+            ax.scatter(
+                [x] * len(values),
+                values,
+                s=18,
+                facecolors=[colors[name] if ok else "none" for ok in reached],
+                edgecolors=colors[name],
+                label=name if j == 0 else None,
+            )
+    ax.axhline(config.time_limit_s, color="grey", ls=":", lw=0.8)
+    ax.set_xticks(range(len(houses)), [str(h) for h in houses], fontsize=8)
+    ax.set(
+        xlabel="house",
+        ylabel="time to 90 % (s)",
+        title=f"Time to 90 % per house and seed ({latency}); hollow: not reached (at the limit)",
+    )
+    ax.title.set_fontsize(9)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=7, ncol=min(4, len(names)))
+    fig.tight_layout()
+    paths.append(_save(fig, out / f"time_to_90_by_house_{latency}.png"))
+    return paths
+
+
+def mean_band(curves: np.ndarray, n_boot: int = 2000, seed: int = 0) -> tuple[np.ndarray, ...]:
+    """(mean, low, high) over the rows of ``curves`` (episodes x time), with a 95 %
+    percentile-bootstrap interval of the mean at every time."""
+    curves = np.asarray(curves, float)
+    idx = np.random.default_rng(seed).integers(0, len(curves), size=(n_boot, len(curves)))
+    means = np.stack([curves[row].mean(axis=0) for row in idx])
+    lo, hi = np.percentile(means, [2.5, 97.5], axis=0)
+    return curves.mean(axis=0), lo, hi
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path)
+    plt.close(fig)
+    return path
