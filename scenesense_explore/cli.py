@@ -99,9 +99,17 @@ def cmd_explore(args: argparse.Namespace) -> int:
     """Run one exploration episode and write its metrics, trajectory and pictures."""
     from scenesense_explore.runners import run_episode
     from scenesense_explore.runners.report import write_episode
+    from scenesense_explore.runners.video import EpisodeVideo, VideoConfig
 
-    result = run_episode(_house_spec(args.house), _episode_config(args), progress=not args.quiet)
+    config = _episode_config(args)
+    video = None
+    if args.video:
+        frames = VideoConfig(frame_period_s=args.video_period)
+        video = EpisodeVideo(Path(args.out) / "video.mp4", config.time_limit_s, frames)
+    result = run_episode(_house_spec(args.house), config, progress=not args.quiet, on_step=video)
     paths = write_episode(result, Path(args.out))
+    if video is not None:
+        paths.append(video.close())
     m = result.metrics
     print(
         f"{m['house']} {m['method']} ({m['loop']}): coverage {m['coverage_final']:.1%} in "
@@ -110,6 +118,34 @@ def cmd_explore(args: argparse.Namespace) -> int:
         f"({m['pause_time_s']:.1f} s), collisions {m['collisions']}, "
         f"min clearance {m['min_clearance_m']:.3f} m"
     )
+    print(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Two runs of one house side by side: their figures, their pictures and their videos."""
+    from scenesense_explore.runners.report import side_by_side
+    from scenesense_explore.runners.video import find_video, side_by_side_video
+
+    runs = [Path(args.run_a), Path(args.run_b)]
+    metrics = []
+    for run in runs:
+        if not (run / "metrics.json").exists():
+            raise ValueError(f"{run} is not a run folder (no metrics.json): use explore --out")
+        metrics.append(json.loads((run / "metrics.json").read_text()))
+    if metrics[0]["house"] != metrics[1]["house"]:
+        raise ValueError(
+            f"the runs explore different houses ({metrics[0]['house']}, {metrics[1]['house']})"
+        )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    titles = [
+        f"{m['method']} ({m['loop']}): {run.name}" for m, run in zip(metrics, runs, strict=True)
+    ]
+    paths = [side_by_side([r / "run.png" for r in runs], titles, out / "compare.png")]
+    if args.video:
+        paths.append(side_by_side_video([find_video(r) for r in runs], titles, out / "compare"))
+    print(_table(metrics))
     print(f"wrote {', '.join(str(p) for p in paths)}")
     return 0
 
@@ -389,7 +425,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float, default=600.0, help="simulated seconds")
     p.add_argument("--coverage-target", type=float, default=0.95)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--video", action="store_true", help="also write video.mp4 (a GIF without ffmpeg)"
+    )
+    p.add_argument("--video-period", type=float, default=0.5, help="simulated s per frame")
     p.set_defaults(func=cmd_explore)
+
+    p = sub.add_parser("compare", help="two runs of one house side by side")
+    p.add_argument("run_a", type=Path, help="a run folder (explore --out)")
+    p.add_argument("run_b", type=Path)
+    p.add_argument("--out", type=Path, default=Path("runs/compare"), help="output folder")
+    p.add_argument("--video", action="store_true", help="also the two videos side by side")
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("datagen", help="record predictor training data from explored houses")
     p.add_argument("--split", choices=SPLITS, default="train")

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Create .venv (if missing) and install the project with its test and RL extras.
+# Create .venv (if missing) and install the project with its test, RL, Ray and video extras.
 # Open3D needs the system library libusb-1.0 (Debian package libusb-1.0-0).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,5 +23,5 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install -q --upgrade pip
 # torch==2.13.0 is pinned in pyproject.toml so pip never pulls a multi-GB CUDA build.
-.venv/bin/python -m pip install -q -e ".[dev,rl]"
+.venv/bin/python -m pip install -q -e ".[dev,rl,ray,video]"
 .venv/bin/python -c "import open3d, ompl, fcl, mujoco, torch; print('setup: ok, torch', torch.__version__)"

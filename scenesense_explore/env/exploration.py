@@ -291,16 +291,25 @@ class SceneSenseExploreEnv(gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
+        return self.picture()
+
+    def picture(self, pixels_per_voxel: int = 4) -> np.ndarray:
+        """The top-down picture of the map with the robot and the ``overlays`` (frontiers,
+        path, goal, predicted columns and votes, true obstacles)."""
         return map_picture(
             self.map,
             self.bounds_xy,
             band=(0.0, self.robot_config.height),
+            pixels_per_voxel=pixels_per_voxel,
             trajectory=np.array(self.trajectory),
             pose=self.robot.pose,
             robot_radius=self.robot_config.radius,
             frontiers=self.overlays.get("frontiers"),
             predicted=self.overlays.get("predicted"),
+            predicted_vote=self.overlays.get("predicted_vote"),
             goal=self.overlays.get("goal"),
+            path=self.overlays.get("path"),
+            truth=self.overlays.get("truth"),
         )
 
 

@@ -17,6 +17,8 @@ COLORS = {
     "trajectory": (220, 40, 40),
     "robot": (30, 160, 60),
     "goal": (170, 40, 200),
+    "path": (200, 120, 230),
+    "truth": (150, 150, 162),  # true obstacles not yet seen, drawn faintly
 }
 
 
@@ -31,12 +33,17 @@ def map_picture(
     frontiers: np.ndarray | None = None,
     predicted: np.ndarray | None = None,
     goal: np.ndarray | None = None,
+    predicted_vote: np.ndarray | None = None,
+    path: np.ndarray | None = None,
+    truth: np.ndarray | None = None,
 ) -> np.ndarray:
     """(H, W, 3) uint8 picture of the map over ``bounds_xy`` ((2, 2): min and max x, y).
 
     A column is occupied if any voxel in the height ``band`` (metres) is occupied, free if
-    any is free, unknown otherwise. ``frontiers`` and ``predicted`` are (N, 2) world points;
-    row 0 is the largest y so the picture reads like a map.
+    any is free, unknown otherwise. ``frontiers``, ``predicted`` and ``truth`` (true
+    obstacle columns, drawn faintly where the map is unknown) are (N, 2) world points;
+    ``predicted_vote`` (N,) shades the predicted columns from unknown (0) to full (1); row 0
+    is the largest y so the picture reads like a map.
     """
     v = occ_map.voxel_size
     k0 = np.floor(np.array([bounds_xy[0][0], bounds_xy[0][1], band[0]]) / v).astype(np.int64)
@@ -45,11 +52,24 @@ def map_picture(
     columns = column_states(states)
     img = np.empty((*columns.shape, 3), dtype=np.uint8)
     img[:] = COLORS["unknown"]
+
+    def cells(points):
+        idx = np.floor(np.asarray(points)[:, :2] / v).astype(np.int64) - k0[:2]
+        ok = np.all((idx >= 0) & (idx < columns.shape), axis=1)
+        return idx[ok, 0], idx[ok, 1], ok
+
+    if truth is not None and len(truth):
+        i, j, _ = cells(truth)
+        img[i, j] = COLORS["truth"]
     img[columns == FREE] = COLORS["free"]
     if predicted is not None and len(predicted):
-        idx = np.floor(np.asarray(predicted)[:, :2] / v).astype(np.int64) - k0[:2]
-        ok = np.all((idx >= 0) & (idx < columns.shape), axis=1)
-        img[idx[ok, 0], idx[ok, 1]] = COLORS["predicted"]
+        i, j, ok = cells(predicted)
+        if predicted_vote is None:
+            img[i, j] = COLORS["predicted"]
+        else:
+            vote = np.clip(np.asarray(predicted_vote, float)[ok], 0, 1)[:, None]
+            shade = (1 - vote) * np.array(COLORS["unknown"]) + vote * np.array(COLORS["predicted"])
+            img[i, j] = shade.astype(np.uint8)
     img[columns == OCCUPIED] = COLORS["occupied"]
     img = np.repeat(np.repeat(img, pixels_per_voxel, 0), pixels_per_voxel, 1)
     scale = pixels_per_voxel / v
@@ -79,6 +99,8 @@ def map_picture(
     if frontiers is not None:
         for p in to_px(frontiers):
             disk(p, max(1.5, pixels_per_voxel / 2), COLORS["frontier"])
+    if path is not None and len(path) > 1:
+        polyline(path, COLORS["path"])
     if trajectory is not None and len(trajectory) > 1:
         polyline(trajectory, COLORS["trajectory"])
     if goal is not None:

@@ -312,7 +312,7 @@ class EpisodeRunner:
         self.next_plan = self._next_record = None
         self.follower = PathFollower(plan.path, follower)
         self.through_prediction = self.crosses_prediction(plan.path)
-        self.env.overlays["goal"] = plan.goal
+        self.env.overlays.update(goal=plan.goal, path=plan.path)
         self.failures = 0
 
     def from_here(self, plan: Plan) -> Plan | None:
@@ -377,6 +377,7 @@ class EpisodeRunner:
         """Stop following the current plan."""
         self.remember_rest()
         self.current = self.follower = None
+        self.env.overlays.pop("path", None)
         self.reason = reason
 
     def remember_rest(self) -> None:
@@ -444,10 +445,11 @@ class EpisodeRunner:
         return plan
 
     def show_predicted(self) -> None:
-        """The columns predicted occupied in the robot's band, for the pictures."""
+        """The columns predicted in the robot's band and their votes, for the pictures."""
         costmap = self.band_costmap()
-        cells = np.argwhere(np.nan_to_num(costmap.cost) >= 0.5)
+        cells = np.argwhere(np.nan_to_num(costmap.cost) > 0)
         self.env.overlays["predicted"] = costmap.origin + (cells + 0.5) * costmap.resolution
+        self.env.overlays["predicted_vote"] = costmap.cost[cells[:, 0], cells[:, 1]]
 
     @property
     def predicting(self) -> bool:

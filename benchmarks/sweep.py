@@ -1,0 +1,87 @@
+"""Sweep throughput: episodes per minute on the local and Ray backends with 1 and 2 workers,
+the Ray backend's overhead against the local one, and what a video costs an episode.
+
+Anchor: the local backend with one worker, measured in the same run. The sweep is 6 short
+episodes (test house 9, seeds 0-5, ``conservative``, 8 simulated seconds, zero latency), so
+process start-up (imports, OMPL, the house) weighs as it does in a real sweep's short tail.
+The video figure is one 150 s episode of ``optimistic`` on house 9 with and without
+``--video`` (a frame every 0.5 simulated seconds).
+
+    python benchmarks/sweep.py
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+from scenesense_explore.runners import EpisodeConfig, LatencyModel, run_episode
+from scenesense_explore.runners.sweep import BACKENDS, SweepConfig, run_sweep
+from scenesense_explore.runners.video import EpisodeVideo
+
+SWEEP = {
+    "time_limit_s": 8.0,
+    "seeds": 6,
+    "houses": {"seeds": [9]},
+    "latency": [{"name": "zero", "kind": "zero"}],
+    "methods": [{"name": "conservative"}],
+}
+
+
+def sweep_rate(backend: str, workers: int) -> float:
+    """Episodes per minute of the whole sweep, start-up of the backend included."""
+    config = SweepConfig.from_dict(SWEEP)
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        outcome = run_sweep(config, out, backend=backend, workers=workers, progress=False)
+        wall = time.perf_counter() - t0
+    assert outcome.failed == 0, "a benchmark episode failed"
+    return 60.0 * len(outcome.rows) / wall
+
+
+def video_cost() -> dict:
+    config = EpisodeConfig(method="optimistic", time_limit_s=150.0, latency=LatencyModel("zero"))
+    t0 = time.perf_counter()
+    run_episode(9, config)
+    plain = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as out:
+        video = EpisodeVideo(Path(out) / "video.mp4", config.time_limit_s)
+        t0 = time.perf_counter()
+        result = run_episode(9, config, on_step=video)
+        video.close()
+        with_video = time.perf_counter() - t0
+    return {
+        "video_episode_sim_s": round(result.metrics["sim_time_s"], 1),
+        "video_frames": video.writer.frames,
+        "episode_wall_s": round(plain, 2),
+        "episode_with_video_wall_s": round(with_video, 2),
+        "video_overhead_ratio": round(with_video / plain, 3),
+    }
+
+
+def main() -> None:
+    rates = {
+        f"{backend}_{workers}": sweep_rate(backend, workers)
+        for backend in BACKENDS
+        for workers in (1, 2)
+    }
+    anchor = rates["local_1"]
+    figures = {f"{k}_episodes_per_min": round(v, 2) for k, v in rates.items()}
+    figures.update(
+        {
+            "anchor": "local backend, 1 worker",
+            "local_2_over_local_1": round(rates["local_2"] / anchor, 3),
+            "ray_2_over_local_1": round(rates["ray_2"] / anchor, 3),
+            # wall time of the Ray backend over the local one, same workers
+            "ray_overhead_1_worker": round(anchor / rates["ray_1"], 3),
+            "ray_overhead_2_workers": round(rates["local_2"] / rates["ray_2"], 3),
+            **video_cost(),
+        }
+    )
+    print(json.dumps(figures))
+
+
+if __name__ == "__main__":
+    main()
