@@ -98,13 +98,6 @@ def is_baseline(config: dict, name: str) -> bool:
 
 
 def value(row: dict, key: str) -> float:
-    if key.startswith("coverage_at_"):
-        t = int(key.removeprefix("coverage_at_").removesuffix("s"))
-        trace = row["coverage"]
-        return float(trace[min(t, len(trace) - 1)])
-    v = row["metrics"].get(key)
-    if v is None and not key.startswith("time_to_"):
-        return float("nan")
     return figure(row, key)
 
 

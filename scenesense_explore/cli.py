@@ -11,17 +11,56 @@ from pathlib import Path
 from typing import get_args
 
 
-def _house_from_args(args: argparse.Namespace):
-    from scenesense_explore.houses import generate_house, house_from_mesh
+def _add_house_options(p: argparse.ArgumentParser) -> None:
+    """The options for house files, the same on every command that takes one."""
+    from scenesense_explore.houses import FloorPlanConfig
+    from scenesense_explore.houses.loading import UpAxis
 
-    if args.mesh:
-        return house_from_mesh(
-            args.mesh,
-            up_axis=args.up_axis,
-            unit_scale=args.unit_scale,
-            allow_non_manifold=args.allow_non_manifold,
-        )
-    return generate_house(args.seed)
+    plan = FloorPlanConfig()
+    g = p.add_argument_group("house files: meshes (.glb/.gltf/.obj/.ply) and floor plans")
+    g.add_argument(
+        "--up-axis",
+        choices=get_args(UpAxis),
+        default="auto",
+        help="up axis of a mesh (auto: y for glTF, z otherwise)",
+    )
+    g.add_argument("--unit-scale", type=float, default=1.0, help="mesh units to metres")
+    g.add_argument(
+        "--allow-non-manifold",
+        action="store_true",
+        help="accept non-manifold meshes (most real scans: adjacent boxes share edges)",
+    )
+    g.add_argument(
+        "--pixel-size", type=float, default=plan.pixel_size_m, help="floor plan: m per pixel"
+    )
+    g.add_argument(
+        "--wall-height", type=float, default=plan.wall_height_m, help="floor plan: metres"
+    )
+    g.add_argument(
+        "--occupied-below",
+        type=int,
+        default=plan.occupied_below,
+        help="floor plan: grey levels below this are walls",
+    )
+    g.add_argument("--no-ceiling", action="store_true", help="floor plan: leave the top open")
+
+
+def _house_options(args: argparse.Namespace) -> dict:
+    return {
+        "up_axis": args.up_axis,
+        "unit_scale": args.unit_scale,
+        "allow_non_manifold": args.allow_non_manifold,
+        "pixel_size_m": args.pixel_size,
+        "wall_height_m": args.wall_height,
+        "occupied_below": args.occupied_below,
+        "ceiling": not args.no_ceiling,
+    }
+
+
+def _house_from_args(args: argparse.Namespace):
+    from scenesense_explore.houses import make_house
+
+    return make_house(args.mesh or args.floorplan or args.seed, **_house_options(args))
 
 
 def cmd_house(args: argparse.Namespace) -> int:
@@ -88,6 +127,7 @@ def _episode_config(args: argparse.Namespace):
         camera=CameraConfig(width=args.resolution, height=args.resolution),
         time_limit_s=args.time_limit,
         coverage_target=args.coverage_target,
+        start_pose=None if args.start is None else tuple(args.start),
     )
 
 
@@ -97,6 +137,7 @@ def _house_spec(text: str):
 
 def cmd_explore(args: argparse.Namespace) -> int:
     """Run one exploration episode and write its metrics, trajectory and pictures."""
+    from scenesense_explore.houses import make_house
     from scenesense_explore.runners import run_episode
     from scenesense_explore.runners.report import write_episode
     from scenesense_explore.runners.video import EpisodeVideo, VideoConfig
@@ -106,14 +147,16 @@ def cmd_explore(args: argparse.Namespace) -> int:
     if args.video:
         frames = VideoConfig(frame_period_s=args.video_period)
         video = EpisodeVideo(Path(args.out) / "video.mp4", config.time_limit_s, frames)
-    result = run_episode(_house_spec(args.house), config, progress=not args.quiet, on_step=video)
+    house = make_house(_house_spec(args.house), **_house_options(args))
+    result = run_episode(house, config, progress=not args.quiet, on_step=video)
     paths = write_episode(result, Path(args.out))
     if video is not None:
         paths.append(video.close())
     m = result.metrics
     print(
-        f"{m['house']} {m['method']} ({m['loop']}): coverage {m['coverage_final']:.1%} in "
-        f"{m['sim_time_s']:.0f} s ({m['end_reason']}), time to 90 %: {m['time_to_90_s']}, "
+        f"{m['house']} {m['method']} ({m['loop']}): coverage {m['coverage_final']:.1%} "
+        f"(floor area {m['area_coverage_final']:.1%} of {m['reachable_floor_m2']:.0f} m²) in "
+        f"{m['sim_time_s']:.0f} s ({m['end_detail']}), time to 90 %: {m['time_to_90_s']}, "
         f"stops {m['stops']} ({m['stop_time_s']:.1f} s), pauses {m['pauses']} "
         f"({m['pause_time_s']:.1f} s), collisions {m['collisions']}, "
         f"min clearance {m['min_clearance_m']:.3f} m"
@@ -220,6 +263,8 @@ def cmd_datagen(args: argparse.Namespace) -> int:
         episode_time_s=args.episode_time,
         record_every_s=args.record_every,
         seed=args.seed,
+        house_files=tuple(args.house or ()),
+        house_options=_house_options(args),
     )
     paths = generate(cfg, Path(args.out))
     print(f"{len(paths)} shards in {args.out}")
@@ -349,8 +394,7 @@ CLI_PRESETS = ("lean", "paper")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from scenesense_explore.houses import MESH_FORMATS, SPLITS
-    from scenesense_explore.houses.loading import UpAxis
+    from scenesense_explore.houses import MESH_FORMATS, PLAN_FORMATS, SPLITS
     from scenesense_explore.planners import GOAL_RULES, PLANNERS, method_names, planner_names
     from scenesense_explore.runners import LATENCY_KINDS, LOOPS
     from scenesense_explore.runners.sweep import BACKENDS
@@ -366,6 +410,11 @@ def build_parser() -> argparse.ArgumentParser:
     src = p.add_mutually_exclusive_group()
     src.add_argument("--seed", type=int, default=0, help="procedural house seed (default 0)")
     src.add_argument("--mesh", type=Path, help="a .glb/.gltf/.obj/.ply house mesh instead")
+    src.add_argument(
+        "--floorplan",
+        type=Path,
+        help=f"a 2-D floor plan ({', '.join(PLAN_FORMATS)}; HouseExpo JSON) to extrude",
+    )
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument(
         "--format",
@@ -373,18 +422,24 @@ def build_parser() -> argparse.ArgumentParser:
         default="ply",
         help="mesh format",
     )
-    p.add_argument(
-        "--up-axis",
-        choices=get_args(UpAxis),
-        default="auto",
-        help="up axis of --mesh (auto: y for glTF, z otherwise)",
-    )
-    p.add_argument("--unit-scale", type=float, default=1.0, help="--mesh units to metres")
-    p.add_argument("--allow-non-manifold", action="store_true", help="accept non-manifold meshes")
+    _add_house_options(p)
     p.set_defaults(func=cmd_house)
 
     p = sub.add_parser("explore", help="run one exploration episode and write its metrics")
-    p.add_argument("--house", default="9", help="procedural seed or mesh path (default 9, test)")
+    p.add_argument(
+        "--house",
+        default="9",
+        help="procedural seed, mesh or floor-plan path (default 9, a test house)",
+    )
+    p.add_argument(
+        "--start",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "YAW"),
+        default=None,
+        help="start pose (m, m, rad); default: the house's (for files, the most open spot "
+        "of the largest area the robot can reach)",
+    )
     p.add_argument(
         "--method",
         choices=method_names(),
@@ -425,6 +480,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float, default=600.0, help="simulated seconds")
     p.add_argument("--coverage-target", type=float, default=0.95)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_house_options(p)
     p.add_argument(
         "--video", action="store_true", help="also write video.mp4 (a GIF without ffmpeg)"
     )
@@ -441,6 +497,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("datagen", help="record predictor training data from explored houses")
     p.add_argument("--split", choices=SPLITS, default="train")
     p.add_argument("--houses", type=int, default=24, help="number of houses of the split")
+    p.add_argument(
+        "--house",
+        nargs="+",
+        default=None,
+        help="mesh or floor-plan files to explore instead of the split's houses",
+    )
+    _add_house_options(p)
     p.add_argument("--episode-time", type=float, default=150.0, help="simulated s per house")
     p.add_argument("--record-every", type=float, default=1.0, help="simulated s per sample")
     p.add_argument("--seed", type=int, default=0)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +61,7 @@ class SceneSenseExploreEnv(gym.Env):
         time_limit_s: float = 600.0,
         random_start: bool = False,
         render_mode: str | None = None,
+        house_options: Mapping[str, Any] | None = None,
     ) -> None:
         if action_type not in ACTION_TYPES:
             raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
@@ -84,6 +86,7 @@ class SceneSenseExploreEnv(gym.Env):
         self.random_start = random_start
         self.render_mode = render_mode
         self._house_spec = house
+        self.house_options = dict(house_options or {})
         self._split, self._pool = split, house_pool
         if house is None:
             seeds_for(split, 1)  # validate the split now, not at the first reset
@@ -117,7 +120,7 @@ class SceneSenseExploreEnv(gym.Env):
         """(Re)build house-dependent objects; reused while the house stays the same."""
         if spec == self._built_for:
             return
-        house = make_house(spec)
+        house = make_house(spec, **self.house_options)
         if not np.isclose(house.ground_truth.voxel_size, self.map_config.voxel_size):
             raise ValueError(
                 f"map voxel_size {self.map_config.voxel_size} m must equal the ground truth's "
@@ -126,7 +129,11 @@ class SceneSenseExploreEnv(gym.Env):
         self.house = house
         self.robot = Robot(self.house, self.robot_config)
         self.camera = RGBDCamera(self.house.mesh, self.camera_config)
-        self.coverage = CoverageTracker(self.house.ground_truth)
+        self.coverage = CoverageTracker(
+            self.house.ground_truth,
+            robot_radius=self.robot_config.radius,
+            robot_height=self.robot_config.height,
+        )
         (x0, y0, _), (x1, y1, _) = self.house.mesh.bounds
         self.bounds_xy = np.array([[x0, y0], [x1, y1]])
         self._built_for = spec
@@ -139,6 +146,26 @@ class SceneSenseExploreEnv(gym.Env):
         i, j = nav[self.np_random.integers(len(nav))]
         return np.array([gt.centers(0)[i], gt.centers(1)[j], self.np_random.uniform(-np.pi, np.pi)])
 
+    def _checked_start(self, start) -> np.ndarray:
+        """A start pose given by the user: a finite (x, y, yaw) where the robot fits."""
+        pose = np.asarray(start, dtype=float)
+        if pose.shape != (3,) or not np.isfinite(pose).all():
+            raise ValueError(f"start_pose must be a finite (x, y, yaw), got {pose.tolist()}")
+        gt, robot = self.house.ground_truth, self.robot_config
+        nav = gt.navigable(robot.radius, robot.height)
+        i, j = gt.index_of(np.array([pose[0], pose[1], 0.0]))[:2]
+        if not (0 <= i < nav.shape[0] and 0 <= j < nav.shape[1] and nav[i, j]):
+            free = np.argwhere(nav)
+            if len(free) == 0:
+                raise ValueError(f"{self.house.name} has no spot where the robot fits")
+            near = free[np.argmin(np.hypot(*(free - [i, j]).T))]
+            raise ValueError(
+                f"start ({pose[0]:.2f}, {pose[1]:.2f}) is not free for the robot (radius "
+                f"{robot.radius} m) in {self.house.name}; the nearest free spot is "
+                f"({gt.centers(0)[near[0]]:.2f}, {gt.centers(1)[near[1]]:.2f})"
+            )
+        return pose
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         spec = self._house_spec
@@ -147,11 +174,12 @@ class SceneSenseExploreEnv(gym.Env):
             spec = pool[int(self.np_random.integers(len(pool)))]
         self._build(spec)
         self.map = OccupancyMap(self.map_config)
-        self.coverage.reset()
         options = options or {}
-        pose = np.asarray(options.get("start_pose", self._start_pose()), dtype=float)
-        if pose.shape != (3,) or not np.isfinite(pose).all():
-            raise ValueError(f"start_pose must be a finite (x, y, yaw), got {pose.tolist()}")
+        if "start_pose" in options:
+            pose = self._checked_start(options["start_pose"])
+        else:
+            pose = self._start_pose()
+        self.coverage.reset(start_xy=pose[:2])
         self.robot.reset(pose)
         self.sim_time = 0.0
         self.collisions = 0
@@ -279,6 +307,8 @@ class SceneSenseExploreEnv(gym.Env):
         return {
             "coverage": self.coverage.fraction,
             "floor_area_m2": self.coverage.floor_area_m2,
+            "area_coverage": self.coverage.area_fraction,
+            "reachable_floor_m2": self.coverage.reachable_floor_m2,
             "new_volume_m3": new_volume,
             "collisions": self.collisions,
             "collision_time_s": self.collision_time,

@@ -2,6 +2,11 @@
 
 from pathlib import Path
 
+from scenesense_explore.houses.floorplan import (
+    PLAN_FORMATS,
+    FloorPlanConfig,
+    house_from_floorplan,
+)
 from scenesense_explore.houses.geometry import Box, TriangleMesh, boxes_to_mesh
 from scenesense_explore.houses.groundtruth import GroundTruth, voxelize_boxes, voxelize_mesh
 from scenesense_explore.houses.house import SPLITS, House, Room, seeds_for, split_of
@@ -14,20 +19,43 @@ from scenesense_explore.houses.loading import (
 )
 from scenesense_explore.houses.procedural import HouseConfig, generate_house
 
+MESH_OPTIONS = ("up_axis", "unit_scale", "allow_non_manifold")
+PLAN_OPTIONS = ("pixel_size_m", "wall_height_m", "occupied_below", "ceiling")
+HOUSE_OPTIONS = MESH_OPTIONS + PLAN_OPTIONS
 
-def make_house(spec: int | str | Path | House, **mesh_options) -> House:
-    """A house from a seed (int or digit string), a mesh path, or a House (returned as is)."""
+
+def make_house(spec: int | str | Path | House, **options) -> House:
+    """A house from a seed (int or digit string), a mesh path, a floor plan (.png, .npy,
+    HouseExpo .json) or a House (returned as is). ``options`` are ``HOUSE_OPTIONS``: those
+    of meshes apply to meshes, those of floor plans to floor plans."""
+    unknown = set(options) - set(HOUSE_OPTIONS)
+    if unknown:
+        raise ValueError(f"unknown house options {sorted(unknown)}; known: {HOUSE_OPTIONS}")
     if isinstance(spec, House):
         return spec
     if isinstance(spec, int) or (isinstance(spec, str) and spec.isdigit()):
         return generate_house(int(spec))
-    return house_from_mesh(spec, **mesh_options)
+    suffix = Path(spec).suffix.lower()
+    if suffix not in PLAN_FORMATS + MESH_FORMATS:
+        raise HouseLoadError(
+            spec,
+            f"unknown format {suffix!r}: meshes are {MESH_FORMATS}, floor plans {PLAN_FORMATS}",
+        )
+    if suffix in PLAN_FORMATS:
+        plan = {k: v for k, v in options.items() if k in PLAN_OPTIONS}
+        return house_from_floorplan(spec, FloorPlanConfig(**plan))
+    return house_from_mesh(spec, **{k: v for k, v in options.items() if k in MESH_OPTIONS})
 
 
 __all__ = [
+    "HOUSE_OPTIONS",
     "MESH_FORMATS",
+    "MESH_OPTIONS",
+    "PLAN_FORMATS",
+    "PLAN_OPTIONS",
     "SPLITS",
     "Box",
+    "FloorPlanConfig",
     "GroundTruth",
     "House",
     "HouseConfig",
@@ -37,6 +65,7 @@ __all__ = [
     "boxes_to_mesh",
     "export_mesh",
     "generate_house",
+    "house_from_floorplan",
     "house_from_mesh",
     "load_mesh",
     "make_house",

@@ -13,7 +13,7 @@ import numpy as np
 from scipy import ndimage
 
 from scenesense_explore.houses.geometry import TriangleMesh
-from scenesense_explore.houses.groundtruth import voxelize_mesh
+from scenesense_explore.houses.groundtruth import GroundTruth, voxelize_mesh
 from scenesense_explore.houses.house import House
 
 MESH_FORMATS = (".glb", ".gltf", ".obj", ".ply")
@@ -148,6 +148,15 @@ def house_from_mesh(
     path = Path(path)
     mesh = load_mesh(path, up_axis, unit_scale, allow_non_manifold)
     gt = voxelize_mesh(mesh, voxel_size)
+    start = start_in_largest_area(gt, robot_radius, robot_height, path)
+    return House(path.stem, mesh, gt, start, rooms=[], source=path)
+
+
+def start_in_largest_area(
+    gt: GroundTruth, robot_radius: float, robot_height: float, path: str | Path
+) -> np.ndarray:
+    """The start rule for loaded houses: (x, y, yaw 0) at the most open spot (farthest
+    from any obstacle) of the largest connected area where the robot fits."""
     nav = gt.navigable(robot_radius, robot_height)
     labels, count = ndimage.label(nav)
     if count == 0:
@@ -155,8 +164,7 @@ def house_from_mesh(
     biggest = labels == int(np.argmax(np.bincount(labels.ravel())[1:])) + 1
     clearance = ndimage.distance_transform_edt(biggest)
     i, j = np.unravel_index(int(np.argmax(clearance)), clearance.shape)
-    start = np.array([gt.centers(0)[i], gt.centers(1)[j], 0.0])
-    return House(path.stem, mesh, gt, start, rooms=[], source=path)
+    return np.array([gt.centers(0)[i], gt.centers(1)[j], 0.0])
 
 
 def export_mesh(mesh: TriangleMesh, path: str | Path) -> Path:

@@ -21,6 +21,8 @@ class EpisodeRecorder:
     time_s: list[float] = field(default_factory=list)
     coverage: list[float] = field(default_factory=list)
     floor_area_m2: list[float] = field(default_factory=list)
+    area_coverage: list[float] = field(default_factory=list)  # explored floor share (2-D)
+    reachable_floor_m2: float = 0.0
     speed: list[float] = field(default_factory=list)
     positions: list[tuple[float, float, float]] = field(default_factory=list)
     waiting: list[bool] = field(default_factory=list)
@@ -39,6 +41,8 @@ class EpisodeRecorder:
         self.time_s.append(float(info["sim_time_s"]))
         self.coverage.append(float(info["coverage"]))
         self.floor_area_m2.append(float(info["floor_area_m2"]))
+        self.area_coverage.append(float(info.get("area_coverage", 0.0)))
+        self.reachable_floor_m2 = float(info.get("reachable_floor_m2", 0.0))
         self.speed.append(float(speed))
         self.positions.append(tuple(float(v) for v in info["pose"]))
         self.waiting.append(bool(waiting))
@@ -115,11 +119,16 @@ class EpisodeRecorder:
             "sim_time_s": float(t[-1]) if len(t) else 0.0,
             "path_length_m": float(distance[-1]),
         }
+        area = np.array(self.area_coverage)
+        out["area_coverage_final"] = float(area[-1]) if len(area) else 0.0
+        out["reachable_floor_m2"] = self.reachable_floor_m2
         for level in COVERAGE_LEVELS:
             hit = np.flatnonzero(cov >= level)
             pct = int(level * 100)
             out[f"time_to_{pct}_s"] = float(t[hit[0]]) if len(hit) else None
             out[f"distance_to_{pct}_m"] = float(distance[hit[0]]) if len(hit) else None
+            hit = np.flatnonzero(area >= level)
+            out[f"area_time_to_{pct}_s"] = float(t[hit[0]]) if len(hit) else None
         pauses = _runs(np.array(self.waiting, dtype=bool))
         durations = [float(dt[a:b].sum()) for a, b in pauses]
         out.update(

@@ -5,12 +5,14 @@ ground-truth crop, the RGB-D points in the crop frame and the pose. One shard pe
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from scenesense_explore.houses import seeds_for
+from scenesense_explore.houses import make_house, seeds_for
 from scenesense_explore.mapping import PAPER_CROP_SHAPE
 from scenesense_explore.predictor.data import write_shard
 from scenesense_explore.runners.episode import EpisodeConfig, LatencyModel, run_episode
@@ -27,6 +29,8 @@ class DatagenConfig:
     record_every_s: float = 1.0
     points: int = 2048  # RGB-D points kept per sample (random subsample)
     seed: int = 0
+    house_files: tuple[str, ...] = ()  # meshes or floor plans instead of the split's houses
+    house_options: Mapping[str, Any] = field(default_factory=dict)  # make_house options
 
 
 def _recorder(cfg: DatagenConfig, rng: np.random.Generator):
@@ -63,10 +67,15 @@ def generate(cfg: DatagenConfig, out: Path, progress: bool = True) -> list[Path]
     from tqdm import tqdm
 
     out.mkdir(parents=True, exist_ok=True)
-    seeds = seeds_for(cfg.split, cfg.houses, start=cfg.first_seed)
+    if cfg.house_files:
+        houses = [(Path(p).stem, i, p) for i, p in enumerate(cfg.house_files)]
+    else:
+        seeds = seeds_for(cfg.split, cfg.houses, start=cfg.first_seed)
+        houses = [(f"{cfg.split}_house{seed:05d}", seed, seed) for seed in seeds]
     written = []
-    for seed in tqdm(seeds, desc=f"datagen {cfg.split}", unit="house", disable=not progress):
-        path = out / f"{cfg.split}_house{seed:05d}.npz"
+    bar = tqdm(houses, desc=f"datagen {cfg.split}", unit="house", disable=not progress)
+    for name, seed, spec in bar:
+        path = out / f"{name}.npz"
         if path.exists():
             written.append(path)
             continue
@@ -78,7 +87,7 @@ def generate(cfg: DatagenConfig, out: Path, progress: bool = True) -> list[Path]
             time_limit_s=cfg.episode_time_s,
             coverage_target=1.0,
         )
-        run_episode(seed, episode, on_step=on_step)
+        run_episode(make_house(spec, **cfg.house_options), episode, on_step=on_step)
         tmp = path.with_suffix(".tmp.npz")
         write_shard(
             tmp,
@@ -89,6 +98,6 @@ def generate(cfg: DatagenConfig, out: Path, progress: bool = True) -> list[Path]
         )
         tmp.replace(path)
         written.append(path)
-    index = {"config": cfg.__dict__, "shards": [p.name for p in written]}
+    index = {"config": asdict(cfg), "shards": [p.name for p in written]}
     (out / "index.json").write_text(json.dumps(index, indent=2))
     return written

@@ -114,6 +114,7 @@ class EpisodeConfig:
     coverage_target: float = 0.95
     clearance_margin_m: float = 0.08  # margin_time_s counts time closer than this to obstacles
     prediction: Mapping[str, Any] = field(default_factory=dict)  # overrides the method's
+    start_pose: tuple[float, float, float] | None = None  # (x, y, yaw); None: the house's
 
     def __post_init__(self) -> None:
         resolve_method(self.method, self.planner, self.planner_settings)  # a clear error now
@@ -195,7 +196,8 @@ class EpisodeRunner:
             coverage_target=config.coverage_target,
             time_limit_s=config.time_limit_s,
         )
-        _, self.info = self.env.reset(seed=config.seed)
+        start = {} if config.start_pose is None else {"start_pose": config.start_pose}
+        _, self.info = self.env.reset(seed=config.seed, options=start)
         self.robot: RobotConfig = self.env.robot_config
         self.dt = self.env.control_dt
         self.rec = EpisodeRecorder(max_speed=self.robot.max_speed)
@@ -735,6 +737,7 @@ class EpisodeRunner:
                 "loop": cfg.loop.kind,
                 "latency_model": asdict(cfg.latency),
                 "end_reason": self.end_reason,
+                "end_detail": self._end_detail(),
                 "max_path_deviation_m": self.max_deviation,
                 # standing still while planning or prediction is in flight, per sim second
                 "waiting_share": metrics["pause_time_s"] / max(metrics["sim_time_s"], _EPS),
@@ -747,6 +750,15 @@ class EpisodeRunner:
             }
         )
         return EpisodeResult(metrics, self.rec, self.env, self.end_reason)
+
+    def _end_detail(self) -> str:
+        """Why the episode ended, with how much of the reachable space was left unseen."""
+        unseen = 1.0 - self.info["coverage"]
+        area = 1.0 - self.info["area_coverage"]
+        return (
+            f"{self.end_reason} at {self.env.sim_time:.1f} s with {unseen:.1%} of the "
+            f"reachable space ({area:.1%} of its floor area) unseen"
+        )
 
     def _prediction_figures(self) -> dict:
         if self.worker is None:

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from scenesense_explore.houses import HOUSE_OPTIONS
 from scenesense_explore.runners.latency import LATENCY_KINDS
 
 BACKENDS = ("local", "ray")
@@ -30,7 +31,6 @@ RESULTS_FILE = "episodes.jsonl"
 CONFIG_FILE = "sweep.json"
 # wall-clock figures of this machine: not part of an episode's result
 TIMING_PREFIXES = ("planning_ms", "prediction_ms")
-MESH_OPTIONS = ("allow_non_manifold", "up_axis", "unit_scale")
 
 
 class SweepConfigError(ValueError):
@@ -78,7 +78,7 @@ class SweepConfig:
     reference: str | None = None  # default: the first method
     loop: Mapping[str, Any] = field(default_factory=dict)  # every method's, under its own
     planner: Mapping[str, Any] = field(default_factory=dict)  # planner settings for all
-    mesh: Mapping[str, Any] = field(default_factory=dict)  # options for mesh houses
+    house_options: Mapping[str, Any] = field(default_factory=dict)  # for house files
 
     def __post_init__(self) -> None:
         names = [m.name for m in self.methods]
@@ -92,9 +92,9 @@ class SweepConfig:
         for ref in [self.reference, *(m.reference for m in self.methods)]:
             if ref is not None and ref not in names:
                 raise SweepConfigError(f"reference {ref!r} is not a method of the sweep")
-        bad = set(self.mesh) - set(MESH_OPTIONS)
+        bad = set(self.house_options) - set(HOUSE_OPTIONS)
         if bad:
-            raise SweepConfigError(f"unknown mesh options {sorted(bad)}; known: {MESH_OPTIONS}")
+            raise SweepConfigError(f"unknown house options {sorted(bad)}; known: {HOUSE_OPTIONS}")
         if self.time_limit_s <= 0:
             raise SweepConfigError("time_limit_s must be > 0 seconds")
         for latency in self.latencies:
@@ -133,6 +133,7 @@ class SweepConfig:
         reference = "optimistic"    # paired differences are against this method
         seeds = 3                   # episode seeds 0..2, or a list
         [houses]                    # split + count, seeds = [...], and/or paths = [...]
+                                    # (meshes, floor plans), options = {...} (HOUSE_OPTIONS)
         split = "test"
         count = 10
         [loop]                      # LoopConfig fields for every method
@@ -148,7 +149,7 @@ class SweepConfig:
         if unknown:
             raise SweepConfigError(f"unknown sweep config keys {sorted(unknown)}")
         spec = dict(data.get("houses", {}))
-        mesh = spec.pop("mesh", {})
+        options = spec.pop("options", {})
         houses: list[int | str] = []
         if "split" in spec or "count" in spec:
             try:
@@ -178,7 +179,7 @@ class SweepConfig:
             reference=data.get("reference"),
             loop=data.get("loop", {}),
             planner=data.get("planner", {}),
-            mesh=mesh,
+            house_options=options,
         )
 
     def to_dict(self) -> dict:
@@ -218,7 +219,7 @@ class SweepConfig:
             "prediction": prediction,
             "time_limit_s": self.time_limit_s,
             "coverage_target": self.coverage_target,
-            "mesh": dict(self.mesh) if isinstance(house, str) else {},
+            "house_options": dict(self.house_options) if isinstance(house, str) else {},
         }
 
 
@@ -273,12 +274,12 @@ def run_job(job: Mapping) -> dict:
     job = dict(job)
     row: dict[str, Any] = {"job": job, "code_version": job.pop("code_version", None)}
     try:
-        house = make_house(job["house"], **job.get("mesh", {}))
+        house = make_house(job["house"], **job.get("house_options", {}))
         result = run_episode(house, episode_config(job))
         metrics = dict(result.metrics)
         metrics.pop("settings")
         timing = {k: metrics.pop(k) for k in list(metrics) if k.startswith(TIMING_PREFIXES)}
-        row.update(metrics=metrics, coverage=coverage_trace(result), timing=timing)
+        row.update(metrics=metrics, timing=timing, **coverage_traces(result))
         row.update(error=None, traceback=None)
     except Exception as exc:  # failures are data: the sweep goes on
         row.update(metrics=None, coverage=None, timing={}, error=repr(exc))
@@ -287,12 +288,17 @@ def run_job(job: Mapping) -> dict:
     return row
 
 
-def coverage_trace(result, period_s: float = 1.0) -> list[float]:
-    """Coverage at every whole ``period_s`` of simulated time, for coverage-over-time plots."""
-    traj = result.trajectory()
-    times = np.arange(0.0, traj[-1, 0] + 1e-9, period_s)
-    idx = np.searchsorted(traj[:, 0], times, side="right") - 1
-    return [round(float(c), 4) for c in traj[np.maximum(idx, 0), 4]]
+def coverage_traces(result, period_s: float = 1.0) -> dict[str, list[float]]:
+    """3-D ``coverage`` and 2-D ``area_coverage`` at every whole ``period_s`` of simulated
+    time, for coverage-over-time plots."""
+    rec = result.recorder
+    t = np.array(rec.time_s)
+    times = np.arange(0.0, t[-1] + 1e-9, period_s)
+    idx = np.maximum(np.searchsorted(t, times, side="right") - 1, 0)
+    return {
+        key: [round(float(c), 4) for c in np.array(getattr(rec, key))[idx]]
+        for key in ("coverage", "area_coverage")
+    }
 
 
 # ---------------------------------------------------------------------- results file
@@ -360,7 +366,7 @@ def code_version() -> dict:
 
 
 # ---------------------------------------------------------------------- backends
-def _local(jobs: list[dict], workers: int, address: str | None) -> Iterator[dict]:
+def run_local(jobs: list[dict], workers: int, address: str | None) -> Iterator[dict]:
     """A spawn process pool, one fresh process per episode."""
     if address is not None:
         raise SweepConfigError("--address is for the ray backend")
@@ -372,7 +378,7 @@ def _local(jobs: list[dict], workers: int, address: str | None) -> Iterator[dict
             raise
 
 
-def _ray(jobs: list[dict], workers: int, address: str | None) -> Iterator[dict]:
+def run_ray(jobs: list[dict], workers: int, address: str | None) -> Iterator[dict]:
     """Ray tasks, each in a fresh worker process (``max_calls=1``), at most ``workers`` in
     flight; on ``address`` (a running cluster) or a local Ray instance of ``workers`` CPUs."""
     try:
@@ -408,9 +414,10 @@ def _ray(jobs: list[dict], workers: int, address: str | None) -> Iterator[dict]:
             ray.shutdown()
 
 
-_BACKENDS: dict[str, Callable[[list[dict], int, str | None], Iterator[dict]]] = {
-    "local": _local,
-    "ray": _ray,
+# backend name -> (jobs, workers, address) -> rows as episodes finish
+RUNNERS: dict[str, Callable[[list[dict], int, str | None], Iterator[dict]]] = {
+    "local": run_local,
+    "ray": run_ray,
 }
 
 
@@ -487,7 +494,7 @@ def run_sweep(
             if not batch:
                 continue
             tagged = [{**j, "code_version": version} for j in batch]
-            for row in _BACKENDS[backend](tagged, n, address):
+            for row in RUNNERS[backend](tagged, n, address):
                 append_row(results, row)
                 done[job_key(row["job"])] = row
                 failed += row["error"] is not None
@@ -511,7 +518,7 @@ def load_results(folder: str | Path) -> tuple[SweepConfig, list[dict]]:
         methods=tuple(MethodSpec(**m) for m in data["methods"]),
         latencies=tuple(LatencySpec(**x) for x in data["latencies"]),
         **{k: data[k] for k in ("time_limit_s", "coverage_target", "reference", "loop")},
-        **{k: data[k] for k in ("planner", "mesh")},
+        **{k: data[k] for k in ("planner", "house_options")},
     )
     done = latest_rows(read_rows(folder / RESULTS_FILE))
     return config, [done[job_key(j)] for j in config.jobs() if job_key(j) in done]

@@ -14,6 +14,8 @@ from scenesense_explore.metrics import COVERAGE_LEVELS, bootstrap_mean_ci, paire
 from scenesense_explore.runners.sweep import SweepConfig, load_results, row_key
 
 LEVEL_FIGURES = tuple(f"time_to_{int(level * 100)}_s" for level in COVERAGE_LEVELS)
+# the same levels of the 2-D floor area most exploration papers report
+AREA_FIGURES = tuple(f"area_{key}" for key in LEVEL_FIGURES)
 COVERAGE_TIMES_S = (30, 60, 120, 240)  # coverage at these simulated times, within the limit
 EVENT_FIGURES = ("stops", "stop_time_s", "pauses", "pause_time_s", "collisions")
 REPORT_FIGURES = (*EVENT_FIGURES, "path_length_m", "planning_ms_median")
@@ -28,16 +30,19 @@ def episode_value(row: Mapping, key: str, time_limit_s: float) -> float:
         t = int(key.removeprefix("coverage_at_").removesuffix("s"))
         trace = row["coverage"]
         return float(trace[min(t, len(trace) - 1)])
-    source = row["timing"] if key.startswith("planning_ms") else row["metrics"]
-    value = source.get(key)
+    # wall-clock figures live in the row's timing (older rows kept them with the metrics)
+    timing, metrics = row.get("timing", {}), row["metrics"]
+    if key not in timing and key not in metrics:
+        return float("nan")  # a figure this row's code version did not record
+    value = timing[key] if key in timing else metrics[key]
     if value is None:
-        return float(time_limit_s) if key.startswith("time_to_") else float("nan")
+        return float(time_limit_s) if "time_to_" in key else float("nan")
     return float(value)
 
 
 def figures_for(config: SweepConfig) -> tuple[str, ...]:
     times = tuple(f"coverage_at_{t}s" for t in COVERAGE_TIMES_S if t <= config.time_limit_s)
-    return (*LEVEL_FIGURES, *times, *REPORT_FIGURES)
+    return (*LEVEL_FIGURES, *times, *AREA_FIGURES, "reachable_floor_m2", *REPORT_FIGURES)
 
 
 def summarise(config: SweepConfig, rows: Sequence[Mapping], latency: str) -> dict:
@@ -73,9 +78,12 @@ def summarise(config: SweepConfig, rows: Sequence[Mapping], latency: str) -> dic
                 continue
             mu, lo, hi = bootstrap_mean_ci(x)
             stats[key], stats["ci95"][key] = mu, [lo, hi]
-        for key in LEVEL_FIGURES:
-            reached = [r["metrics"][key] is not None for r in episodes.values()]
-            stats[f"not_reaching_{key.split('_')[2]}"] = int(len(reached) - sum(reached))
+        for key in LEVEL_FIGURES + AREA_FIGURES:
+            recorded = [r["metrics"] for r in episodes.values() if key in r["metrics"]]
+            reached = [m[key] is not None for m in recorded]
+            prefix = "area_" if key.startswith("area_") else ""
+            level = key.removeprefix("area_").split("_")[2]
+            stats[f"{prefix}not_reaching_{level}"] = int(len(reached) - sum(reached))
         reference = config.reference_of(name)
         if reference != name:
             stats["vs_reference"] = _paired(by_method[reference], episodes, figures, limit)
@@ -177,9 +185,10 @@ def _latency_section(config: SweepConfig, summary: Mapping, plots: Sequence[str]
         + " |",
     ]
     lines += [
-        f"| not reaching {level} % | "
-        + " | ".join(str(s[f"not_reaching_{level}"]) for s in methods.values())
+        f"| not reaching {level} % {what} | "
+        + " | ".join(str(s[f"{prefix}not_reaching_{level}"]) for s in methods.values())
         + " |"
+        for prefix, what in (("", "coverage"), ("area_", "floor area"))
         for level in (50, 80, 90)
     ]
     lines += [
