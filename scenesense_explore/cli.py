@@ -263,6 +263,7 @@ def cmd_datagen(args: argparse.Namespace) -> int:
         episode_time_s=args.episode_time,
         record_every_s=args.record_every,
         seed=args.seed,
+        generator=args.generator,
         house_files=tuple(args.house or ()),
         house_options=_house_options(args),
     )
@@ -313,10 +314,20 @@ def cmd_predict_eval(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     (out / "eval.json").write_text(json.dumps(result, indent=2))
     save_eval_plot(result, out / "eval.png")
-    rows = ["f1", "iou", "precision", "recall", "f1_unobserved", "iou_unobserved", "mmd"]
-    print(f"{'metric':16s} {'model':>9s} {'running map':>12s}")
+    from scenesense_explore.predictor.scores import best_trivial, score_at
+
+    best = best_trivial(result["trivial"])
+    blocks = {"model": result["model"], "running map": result["running_map"]}
+    blocks[f"best trivial: {best}"] = result["trivial"][best]
+    rows = ["f1", "iou", "precision", "recall", "f1_unobserved", "iou_unobserved"]
+    rows += ["band.false_free", "band.false_occupied", "columns.false_free"]
+    rows += ["columns.false_occupied"]
+    print(f"{'score':24s}" + "".join(f"{name:>30s}" for name in blocks))
     for key in rows:
-        print(f"{key:16s} {result['model'][key]:9.4f} {result['running_map'][key]:12.4f}")
+        values = [score_at(b, key) for b in blocks.values()]
+        print(f"{key:24s}" + "".join(f"{'-' if v is None else f'{v:.4f}':>30s}" for v in values))
+    shares = [f"{c['vote']:.2f}: {c['occupied_share']}" for c in result["calibration"]]
+    print("band calibration (vote: share occupied): " + ", ".join(shares))
     print(f"FID/KID: {result['fid_kid']}")
     print(f"wrote {out / 'eval.json'} and {out / 'eval.png'}")
     return 0
@@ -394,7 +405,7 @@ CLI_PRESETS = ("lean", "paper")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from scenesense_explore.houses import MESH_FORMATS, PLAN_FORMATS, SPLITS
+    from scenesense_explore.houses import GENERATORS, MESH_FORMATS, PLAN_FORMATS, SPLITS
     from scenesense_explore.planners import GOAL_RULES, PLANNERS, method_names, planner_names
     from scenesense_explore.runners import LATENCY_KINDS, LOOPS
     from scenesense_explore.runners.sweep import BACKENDS
@@ -497,6 +508,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("datagen", help="record predictor training data from explored houses")
     p.add_argument("--split", choices=SPLITS, default="train")
     p.add_argument("--houses", type=int, default=24, help="number of houses of the split")
+    p.add_argument(
+        "--generator",
+        choices=tuple(GENERATORS),
+        default="default",
+        help="procedural generator setting (wide-thin-bare: the generalisation set's)",
+    )
     p.add_argument(
         "--house",
         nargs="+",

@@ -17,7 +17,7 @@ from scenesense_explore.houses.loading import (
     house_from_mesh,
     load_mesh,
 )
-from scenesense_explore.houses.procedural import HouseConfig, generate_house
+from scenesense_explore.houses.procedural import GENERATORS, HouseConfig, generate_house
 
 MESH_OPTIONS = ("up_axis", "unit_scale", "allow_non_manifold")
 PLAN_OPTIONS = ("pixel_size_m", "wall_height_m", "occupied_below", "ceiling")
@@ -48,6 +48,7 @@ def make_house(spec: int | str | Path | House, **options) -> House:
 
 
 __all__ = [
+    "GENERATORS",
     "HOUSE_OPTIONS",
     "MESH_FORMATS",
     "MESH_OPTIONS",

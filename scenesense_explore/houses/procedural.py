@@ -64,6 +64,16 @@ class HouseConfig:
             raise ValueError(f"wall_thickness out of range: {self.wall_thickness}")
 
 
+# Named generator settings. ``wide-thin-bare`` (larger rooms, thin walls, no furniture) is
+# the predictor's generalisation set: it is never used for training data.
+GENERATORS = {
+    "default": HouseConfig(),
+    "wide-thin-bare": HouseConfig(
+        room_width=(4.4, 6.0), wall_thickness=(0.05, 0.08), furniture_tries=0
+    ),
+}
+
+
 @dataclass
 class _Wall:
     horizontal: bool  # runs along x

@@ -14,11 +14,11 @@ from scenesense_explore.predictor.data import read_shard, shard_paths
 from scenesense_explore.predictor.metrics_eval import (
     fid_kid,
     fid_kid_status,
-    grid_scores,
     mmd,
     vp_over_vo,
 )
 from scenesense_explore.predictor.predict import Predictor
+from scenesense_explore.predictor.scores import all_scores, calibration, trivial_scores
 
 
 @dataclass
@@ -51,7 +51,7 @@ def load_eval_data(data_dir: str | Path, max_samples: int | None = None) -> Eval
 
 
 def _summary(pred: np.ndarray, data: EvalData, with_fid: bool) -> tuple[dict[str, Any], list]:
-    scores: dict[str, Any] = grid_scores(pred, data.gt, data.local_map)
+    scores: dict[str, Any] = all_scores(pred, data.gt, data.local_map)
     scores["mmd"] = mmd(pred, data.gt) if len(pred) >= 2 else None
     ratios = vp_over_vo(pred, data.local_map)
     finite = ratios[np.isfinite(ratios)]
@@ -90,24 +90,25 @@ def evaluate_predictor(
     sampler, steps, guidance = predictor.sampling_settings(sampler, steps, guidance)
     if not isinstance(data, EvalData):
         data = load_eval_data(data, max_samples)
-    clouds = data.points if (use_rgbd and predictor.conditional) else None
-    n = len(data.gt)
-    predicted = np.empty(data.gt.shape, bool)
+    use_clouds = use_rgbd and predictor.conditional
     t0 = time.perf_counter()
-    for start in tqdm(range(0, n, batch_size), disable=not progress, desc="predict-eval"):
-        stop = min(start + batch_size, n)
-        result = predictor.predict(
-            data.local_map[start:stop],
-            rgbd=None if clouds is None else clouds[start:stop],
-            k=k,
-            steps=steps,
-            guidance=guidance,
-            sampler=sampler,
-            seed=seed + start,
-            inpaint=inpaint,
-        )
-        predicted[start:stop] = result.vote >= threshold
+    votes = predict_votes(
+        predictor,
+        data,
+        k=k,
+        steps=steps,
+        sampler=sampler,
+        guidance=guidance,
+        use_rgbd=use_rgbd,
+        inpaint=inpaint,
+        seed=seed,
+        batch_size=batch_size,
+        progress=progress,
+    )
+    n = len(data.gt)
     seconds = (time.perf_counter() - t0) / n
+    predicted = votes >= threshold
+    clouds = data.points if use_clouds else None
     running = data.local_map == 1
     model_scores, model_series = _summary(predicted, data, with_fid)
     map_scores, map_series = _summary(running, data, with_fid)
@@ -127,8 +128,44 @@ def evaluate_predictor(
         },
         "model": model_scores,
         "running_map": map_scores,
+        "trivial": trivial_scores(data.gt, data.local_map),
+        "calibration": calibration(votes, data.gt, data.local_map, k),
         "fid_kid": note,
         "vp_over_vo": {"model": model_series, "running_map": map_series},
         "seconds_per_map": round(seconds, 4),
         "checkpoint_metadata": predictor.metadata,
     }
+
+
+def predict_votes(
+    predictor: Predictor,
+    data: EvalData,
+    *,
+    k: int = 4,
+    steps: int | None = None,
+    sampler: str | None = None,
+    guidance: float | None = None,
+    use_rgbd: bool = True,
+    inpaint: bool = True,
+    seed: int = 0,
+    batch_size: int = 8,
+    progress: bool = True,
+) -> np.ndarray:
+    """The model's vote (share of the K samples occupied) for every frame, (N, 40, 40, 23)."""
+    clouds = data.points if (use_rgbd and predictor.conditional) else None
+    n = len(data.gt)
+    votes = np.empty(data.gt.shape, np.float32)
+    for start in tqdm(range(0, n, batch_size), disable=not progress, desc="predict"):
+        stop = min(start + batch_size, n)
+        result = predictor.predict(
+            data.local_map[start:stop],
+            rgbd=None if clouds is None else clouds[start:stop],
+            k=k,
+            steps=steps,
+            guidance=guidance,
+            sampler=sampler,
+            seed=seed + start,
+            inpaint=inpaint,
+        )
+        votes[start:stop] = result.vote
+    return votes

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from scenesense_explore.houses import make_house, seeds_for
+from scenesense_explore.houses import GENERATORS, generate_house, make_house, seeds_for
 from scenesense_explore.mapping import PAPER_CROP_SHAPE
 from scenesense_explore.predictor.data import write_shard
 from scenesense_explore.runners.episode import EpisodeConfig, LatencyModel, run_episode
@@ -29,8 +29,13 @@ class DatagenConfig:
     record_every_s: float = 1.0
     points: int = 2048  # RGB-D points kept per sample (random subsample)
     seed: int = 0
+    generator: str = "default"  # the procedural houses' setting (houses.GENERATORS)
     house_files: tuple[str, ...] = ()  # meshes or floor plans instead of the split's houses
     house_options: Mapping[str, Any] = field(default_factory=dict)  # make_house options
+
+    def __post_init__(self) -> None:
+        if self.generator not in GENERATORS:
+            raise ValueError(f"generator must be one of {tuple(GENERATORS)}")
 
 
 def _recorder(cfg: DatagenConfig, rng: np.random.Generator):
@@ -71,7 +76,8 @@ def generate(cfg: DatagenConfig, out: Path, progress: bool = True) -> list[Path]
         houses = [(Path(p).stem, i, p) for i, p in enumerate(cfg.house_files)]
     else:
         seeds = seeds_for(cfg.split, cfg.houses, start=cfg.first_seed)
-        houses = [(f"{cfg.split}_house{seed:05d}", seed, seed) for seed in seeds]
+        tag = "" if cfg.generator == "default" else f"{cfg.generator}_"
+        houses = [(f"{tag}{cfg.split}_house{seed:05d}", seed, seed) for seed in seeds]
     written = []
     bar = tqdm(houses, desc=f"datagen {cfg.split}", unit="house", disable=not progress)
     for name, seed, spec in bar:
@@ -87,7 +93,11 @@ def generate(cfg: DatagenConfig, out: Path, progress: bool = True) -> list[Path]
             time_limit_s=cfg.episode_time_s,
             coverage_target=1.0,
         )
-        run_episode(make_house(spec, **cfg.house_options), episode, on_step=on_step)
+        if cfg.house_files:
+            house = make_house(spec, **cfg.house_options)
+        else:
+            house = generate_house(spec, GENERATORS[cfg.generator])
+        run_episode(house, episode, on_step=on_step)
         tmp = path.with_suffix(".tmp.npz")
         write_shard(
             tmp,

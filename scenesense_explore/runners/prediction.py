@@ -19,7 +19,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from scenesense_explore.houses.groundtruth import GroundTruth
-from scenesense_explore.mapping import OCCUPIED, UNKNOWN, OccupancyMap, PredictedLayer
+from scenesense_explore.mapping import UNKNOWN, OccupancyMap, PredictedLayer
+from scenesense_explore.mapping.completion import heuristic
 from scenesense_explore.runners.latency import LatencyModel
 
 SOURCES = ("scenesense", "oracle", "heuristic")
@@ -136,50 +137,7 @@ class HeuristicSource:
 
     def complete(self, window: np.ndarray) -> np.ndarray:
         """Probability (0 or 1) of one (nx, ny, nz) window whose layer 0 is the floor slab."""
-        occupied = window == OCCUPIED
-        unknown = window == UNKNOWN
-        out = occupied.astype(np.float32)
-        out[:, :, 0] = np.where(unknown[:, :, 0], 1.0, out[:, :, 0])
-        above = np.maximum.accumulate(occupied[:, :, 1:], axis=2)  # occupied at or below
-        out[:, :, 1:] = np.where(unknown[:, :, 1:] & above, 1.0, out[:, :, 1:])
-        walls = occupied[:, :, 1:].any(axis=2)
-        # a wall runs on through columns that are mostly unknown (not through an opening seen)
-        open_columns = ~walls & (unknown[:, :, 1:].mean(axis=2) >= 0.5)
-        extended = self._extend(walls, open_columns)
-        out[:, :, 1:] = np.where(unknown[:, :, 1:] & extended[:, :, None], 1.0, out[:, :, 1:])
-        return out
-
-    def _extend(self, walls: np.ndarray, open_columns: np.ndarray) -> np.ndarray:
-        """Unknown columns that continue a straight run of wall columns."""
-        extended = np.zeros_like(walls)
-        for axis in (0, 1):
-            for step in (1, -1):
-                run = walls.copy()
-                for back in range(1, self.min_run):
-                    run &= _shifted(walls, axis, step * back)
-                front = run
-                for _ in range(self.reach):
-                    front = _shifted(front, axis, step) & open_columns & ~extended
-                    if not front.any():
-                        break
-                    extended |= front
-        return extended
-
-
-def _shifted(mask: np.ndarray, axis: int, by: int) -> np.ndarray:
-    """``out[i] = mask[i - by]`` along ``axis`` (False where that falls outside)."""
-    out = np.zeros_like(mask)
-    n = mask.shape[axis]
-    if abs(by) >= n:
-        return out
-    src = [slice(None)] * mask.ndim
-    dst = [slice(None)] * mask.ndim
-    if by >= 0:
-        src[axis], dst[axis] = slice(0, n - by), slice(by, n)
-    else:
-        src[axis], dst[axis] = slice(-by, n), slice(0, n + by)
-    out[tuple(dst)] = mask[tuple(src)]
-    return out
+        return heuristic(window, self.reach, self.min_run).astype(np.float32)
 
 
 def make_source(config: PredictionConfig, ground_truth: GroundTruth) -> PredictionSource:

@@ -1,0 +1,150 @@
+"""Prediction scores a skeptic accepts: the shipped model against trivial rules through the same
+scores, in the robot's height band and as 2-D columns, with the vote's calibration; the
+sampler steps and the vote threshold chosen on the validation split only, then the test split
+and the generalisation sets scored once.
+
+    scenesense-explore datagen --split val --houses 4 --out runs/data/val
+    scenesense-explore datagen --split test --houses 4 --out runs/data/test
+    scenesense-explore datagen --split test --houses 4 --generator wide-thin-bare \\
+        --out runs/data/gen_wide_thin_bare
+    scenesense-explore datagen --house experiments/data/floorplans/*.png --out runs/data/gen_office
+    python experiments/predictor_scores.py --val runs/data/val --test runs/data/test \\
+        --general runs/data/gen_wide_thin_bare runs/data/gen_office \\
+        --out experiments/results/predictor/scores
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+STEPS = (3, 6, 10)
+THRESHOLDS = (0.25, 0.5, 0.75)
+K = 4
+ROW_KEYS = (
+    ("f1_unobserved", "F1, unobserved"),
+    ("band.false_free", "band false-free"),
+    ("band.false_occupied", "band false-occupied"),
+    ("columns.false_free", "column false-free"),
+    ("columns.false_occupied", "column false-occupied"),
+    ("f1", "F1, whole grid"),
+)
+
+
+def score_set(predictor, data, steps: int, threshold: float, seed: int) -> dict:
+    from scenesense_explore.predictor.evaluation import predict_votes
+    from scenesense_explore.predictor.scores import (
+        all_scores,
+        best_trivial,
+        calibration,
+        trivial_scores,
+    )
+
+    t0 = time.perf_counter()
+    votes = predict_votes(predictor, data, k=K, steps=steps, seed=seed)
+    seconds = (time.perf_counter() - t0) / len(data.gt)
+    trivial = trivial_scores(data.gt, data.local_map)
+    return {
+        "frames": len(data.gt),
+        "steps": steps,
+        "threshold": threshold,
+        "seconds_per_frame": round(seconds, 4),
+        "model": all_scores(votes >= threshold, data.gt, data.local_map),
+        "calibration": calibration(votes, data.gt, data.local_map, K),
+        "trivial": trivial,
+        "best_trivial": best_trivial(trivial),
+    }
+
+
+def choose_on_validation(predictor, data, seed: int) -> tuple[dict, list[dict]]:
+    """Every (steps, threshold) on the validation split; the choice maximises F1 on the
+    unobserved part (ties: fewer steps)."""
+    from scenesense_explore.predictor.evaluation import predict_votes
+    from scenesense_explore.predictor.scores import all_scores
+
+    rows = []
+    for steps in STEPS:
+        votes = predict_votes(predictor, data, k=K, steps=steps, seed=seed)
+        for threshold in THRESHOLDS:
+            scores = all_scores(votes >= threshold, data.gt, data.local_map)
+            rows.append({"steps": steps, "threshold": threshold, **scores})
+    best = max(rows, key=lambda r: (r["f1_unobserved"], -r["steps"]))
+    return {"steps": best["steps"], "threshold": best["threshold"]}, rows
+
+
+def table(name: str, result: dict) -> list[str]:
+    from scenesense_explore.predictor.scores import score_at
+
+    best = result["best_trivial"]
+    cells = {"model": result["model"], best: result["trivial"][best]}
+    cells["unknown_is_empty (running map)"] = result["trivial"]["unknown_is_empty"]
+    lines = [
+        f"### {name} ({result['frames']} frames; model: {result['steps']} steps, K = {K}, "
+        f"vote >= {result['threshold']})",
+        "",
+        "| score | " + " | ".join(cells) + " |",
+        "|---|" + "---|" * len(cells),
+    ]
+    for key, label in ROW_KEYS:
+        values = [score_at(c, key) for c in cells.values()]
+        lines.append(
+            f"| {label} | " + " | ".join("-" if v is None else f"{v:.3f}" for v in values) + " |"
+        )
+    cal = result["calibration"]
+    lines += [
+        "",
+        "Calibration of the vote in the band's unknown voxels (share truly occupied): "
+        + ", ".join(
+            f"vote {c['vote']:.2f}: {c['occupied_share']:.2f} ({c['voxels']:,} voxels)"
+            for c in cal
+            if c["occupied_share"] is not None
+        )
+        + ".",
+        "",
+    ]
+    return lines
+
+
+def main() -> None:
+    from scenesense_explore.predictor import Predictor, load_eval_data
+    from scenesense_explore.predictor.metrics_eval import fid_kid_status
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--val", type=Path, required=True)
+    parser.add_argument("--test", type=Path, required=True)
+    parser.add_argument("--general", type=Path, nargs="*", default=[])
+    parser.add_argument("--checkpoint", type=Path, default=None)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=Path("experiments/results/predictor/scores"))
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    predictor = Predictor.load(args.checkpoint)
+    chosen, grid = choose_on_validation(predictor, load_eval_data(args.val), args.seed)
+    (args.out / "validation.json").write_text(
+        json.dumps({"chosen": chosen, "grid": grid}, indent=2)
+    )
+    lines = [
+        "# Predictor scores against trivial rules",
+        "",
+        f"Chosen on validation ({args.val}): {chosen['steps']} sampler steps, vote >= "
+        f"{chosen['threshold']} (grid of steps {STEPS} x thresholds {THRESHOLDS} in "
+        "`validation.json`). Test and generalisation sets scored once with that choice.",
+        "",
+    ]
+    sets = {"test": args.test, **{p.name: p for p in args.general}}
+    for name, folder in sets.items():
+        result = score_set(
+            predictor, load_eval_data(folder), chosen["steps"], chosen["threshold"], args.seed
+        )
+        result["data"] = str(folder)
+        (args.out / f"{name}.json").write_text(json.dumps(result, indent=2))
+        lines += table(name, result)
+    lines += [f"FID/KID: {fid_kid_status()}", ""]
+    (args.out / "table.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,89 @@
+"""Prediction scores a planner cares about, over the part of the crop the map has not
+observed: in the robot's height band voxel by voxel and as 2-D columns (what a ground robot
+plans on), the false-free rate (an obstacle predicted free: a collision risk) and the
+false-occupied rate (free space predicted occupied: a detour), and the calibration of the
+vote. Plain numpy on (N, 40, 40, 23) grids whose layer 0 is the floor slab."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from scenesense_explore.mapping.completion import TRIVIAL_RULES
+from scenesense_explore.mapping.occupancy import OCCUPIED, UNKNOWN
+from scenesense_explore.predictor.metrics_eval import grid_scores
+
+BAND_LAYERS = slice(2, 11)  # 0.1-1.0 m above the floor: the robot's body (layers 2-10)
+
+
+def error_rates(pred: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> dict[str, Any]:
+    """False-free rate (truth occupied, predicted free), false-occupied rate (truth free,
+    predicted occupied), F1 of occupied and the counts, over ``mask``. A rate whose
+    denominator is empty is None."""
+    p, t = np.asarray(pred, bool)[mask], np.asarray(truth, bool)[mask]
+    tp, fn = int(np.count_nonzero(p & t)), int(np.count_nonzero(~p & t))
+    fp, tn = int(np.count_nonzero(p & ~t)), int(np.count_nonzero(~p & ~t))
+    return {
+        "false_free": fn / (tp + fn) if tp + fn else None,
+        "false_occupied": fp / (fp + tn) if fp + tn else None,
+        "f1": 2 * tp / (2 * tp + fp + fn) if tp + fp + fn else None,
+        "occupied": tp + fn,
+        "free": fp + tn,
+    }
+
+
+def planner_scores(pred: np.ndarray, gt: np.ndarray, local_map: np.ndarray) -> dict[str, Any]:
+    """Band and column error rates over the unobserved part.
+
+    ``band``: voxels of the height band the map calls unknown. ``columns``: a column is
+    occupied when any band voxel is; scored over the columns the map leaves unresolved (no
+    band voxel observed occupied, at least one unknown)."""
+    local_map = np.asarray(local_map)
+    band_map, band_pred, band_gt = (a[..., BAND_LAYERS] for a in (local_map, pred, gt))
+    unknown = band_map == UNKNOWN
+    unresolved = ~(band_map == OCCUPIED).any(axis=-1) & unknown.any(axis=-1)
+    return {
+        "band": error_rates(band_pred, band_gt, unknown),
+        "columns": error_rates(band_pred.any(axis=-1), band_gt.any(axis=-1), unresolved),
+    }
+
+
+def all_scores(pred: np.ndarray, gt: np.ndarray, local_map: np.ndarray) -> dict[str, Any]:
+    """Whole-grid and unobserved-part scores (``grid_scores``) plus ``planner_scores``."""
+    return {**grid_scores(pred, gt, local_map), **planner_scores(pred, gt, local_map)}
+
+
+def trivial_scores(gt: np.ndarray, local_map: np.ndarray) -> dict[str, dict[str, Any]]:
+    """Every trivial rule of ``mapping.completion`` scored like the model."""
+    return {
+        name: all_scores(rule(local_map), gt, local_map) for name, rule in TRIVIAL_RULES.items()
+    }
+
+
+def calibration(vote: np.ndarray, gt: np.ndarray, local_map: np.ndarray, k: int) -> list[dict]:
+    """Reliability of the vote in the band's unknown voxels: for each level i / k, how many
+    voxels got it and what share of them is truly occupied."""
+    band = np.asarray(local_map)[..., BAND_LAYERS] == UNKNOWN
+    levels = np.rint(np.asarray(vote)[..., BAND_LAYERS][band] * k).astype(int)
+    truth = np.asarray(gt)[..., BAND_LAYERS][band]
+    out = []
+    for level in range(k + 1):
+        sel = levels == level
+        n = int(sel.sum())
+        share = float(truth[sel].mean()) if n else None
+        out.append({"vote": level / k, "voxels": n, "occupied_share": share})
+    return out
+
+
+def score_at(scores: Mapping[str, Any], key: str) -> Any:
+    """A nested score by dotted key, e.g. ``band.false_free``."""
+    for part in key.split("."):
+        scores = scores[part]
+    return scores
+
+
+def best_trivial(trivial: Mapping[str, Mapping[str, Any]], key: str = "f1_unobserved") -> str:
+    """The trivial rule with the highest ``key`` (the one the model must beat)."""
+    return max(trivial, key=lambda name: trivial[name][key])

@@ -1,0 +1,110 @@
+"""Trivial completions, planner-relevant prediction scores and vote calibration."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from scenesense_explore.mapping import FREE, OCCUPIED, UNKNOWN
+from scenesense_explore.mapping.completion import (
+    TRIVIAL_RULES,
+    unknown_is_empty,
+    unknown_is_occupied,
+    walls_continue,
+)
+from scenesense_explore.predictor.scores import (
+    BAND_LAYERS,
+    best_trivial,
+    calibration,
+    error_rates,
+    planner_scores,
+    trivial_scores,
+)
+
+SHAPE = (12, 12, 23)
+
+
+@settings(max_examples=40, deadline=None)
+@given(arrays(np.int8, SHAPE, elements=st.sampled_from([UNKNOWN, FREE, OCCUPIED])))
+def test_every_trivial_rule_keeps_what_was_observed(crop):
+    for name, rule in TRIVIAL_RULES.items():
+        out = rule(crop)
+        assert out.shape == crop.shape and out.dtype == bool, name
+        assert out[crop == OCCUPIED].all(), name
+        assert not out[crop == FREE].any(), name
+        batch = rule(np.stack([crop, crop]))  # batches give the same answer per crop
+        np.testing.assert_array_equal(batch[1], out, err_msg=name)
+        assert (unknown_is_empty(crop) <= out).all() and (out <= unknown_is_occupied(crop)).all()
+
+
+def test_walls_continue_up_and_along_their_line_until_free_space():
+    crop = np.full(SHAPE, UNKNOWN, np.int8)
+    crop[:, :, 1:] = UNKNOWN
+    crop[0:4, 5, 14:16] = OCCUPIED  # a wall seen above furniture height, x = 0..3
+    crop[9, 5, 14] = FREE  # an opening seen further along the line
+    out = walls_continue(crop)
+    assert out[0:4, 5, 1:].all()  # the seen wall columns go to floor and top
+    assert out[4:9, 5, 1:].all()  # the line continues through unknown columns...
+    assert not out[9:, 5, 1:].any()  # ...until the column where free space was seen
+    assert out[:, :, 0].all()  # the floor continues under the unknown
+    assert not out[:, 7, 1:].any()  # nothing else
+    low = np.full(SHAPE, UNKNOWN, np.int8)
+    low[0:4, 5, 3:8] = OCCUPIED  # furniture height only: not a wall
+    assert not walls_continue(low)[5:, 5, 1:].any()
+
+
+def test_error_rates_by_hand():
+    truth = np.array([1, 1, 1, 1, 0, 0, 0, 0, 0, 0], bool)
+    pred = np.array([1, 1, 0, 0, 1, 0, 0, 0, 0, 0], bool)
+    mask = np.ones(10, bool)
+    rates = error_rates(pred, truth, mask)
+    assert rates["false_free"] == pytest.approx(2 / 4)  # two of four obstacles called free
+    assert rates["false_occupied"] == pytest.approx(1 / 6)
+    assert rates["f1"] == pytest.approx(2 * 2 / (2 * 2 + 1 + 2))
+    assert error_rates(pred, truth, np.zeros(10, bool))["false_free"] is None
+
+
+def test_band_and_column_scores():
+    local = np.full((1, *SHAPE), UNKNOWN, np.int8)
+    gt = np.zeros((1, *SHAPE), bool)
+    gt[0, 2, 2, 5] = True  # an obstacle at 0.4-0.5 m in column (2, 2)
+    gt[0, 3, 3, 20] = True  # above the band: does not matter to a ground robot
+    local[0, 4, 4, BAND_LAYERS] = OCCUPIED  # a column the map already resolved
+    gt[0, 4, 4, BAND_LAYERS] = True
+    pred = np.zeros_like(gt)
+    pred[0, 2, 2, 9] = True  # the right column, another height in the band
+    scores = planner_scores(pred, gt, local)
+    assert scores["band"]["false_free"] == pytest.approx(1.0)  # the voxel itself was missed
+    assert scores["columns"]["false_free"] == pytest.approx(0.0)  # its column was not
+    assert scores["columns"]["occupied"] == 1  # column (4, 4) is resolved: not scored
+    assert scores["columns"]["false_occupied"] == pytest.approx(0.0)
+
+
+def test_calibration_counts_each_vote_level():
+    local = np.full((1, *SHAPE), UNKNOWN, np.int8)
+    gt = np.zeros((1, *SHAPE), bool)
+    vote = np.zeros((1, *SHAPE), np.float32)
+    vote[0, :6, :, BAND_LAYERS] = 0.75
+    gt[0, :3, :, BAND_LAYERS] = True  # half of the 0.75 voxels are occupied
+    cal = calibration(vote, gt, local, k=4)
+    assert [c["vote"] for c in cal] == [0.0, 0.25, 0.5, 0.75, 1.0]
+    by_vote = {c["vote"]: c for c in cal}
+    assert by_vote[0.75]["occupied_share"] == pytest.approx(0.5)
+    assert by_vote[0.0]["occupied_share"] == pytest.approx(0.0)
+    assert by_vote[0.5]["voxels"] == 0 and by_vote[0.5]["occupied_share"] is None
+    band_voxels = 12 * 12 * (BAND_LAYERS.stop - BAND_LAYERS.start)
+    assert sum(c["voxels"] for c in cal) == band_voxels
+
+
+def test_trivial_scores_name_the_best_rule():
+    rng = np.random.default_rng(0)
+    local = rng.choice([UNKNOWN, FREE, OCCUPIED], size=(3, *SHAPE)).astype(np.int8)
+    gt = (local == OCCUPIED) | ((local == UNKNOWN) & (rng.random(local.shape) < 0.9))
+    scores = trivial_scores(gt, local)
+    assert set(scores) == set(TRIVIAL_RULES)
+    # truth is nearly all occupied where unknown: calling unknown occupied wins
+    assert best_trivial(scores) == "unknown_is_occupied"
+    assert scores["unknown_is_empty"]["f1_unobserved"] == pytest.approx(0.0)
