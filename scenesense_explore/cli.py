@@ -128,6 +128,7 @@ def _episode_config(args: argparse.Namespace):
         time_limit_s=args.time_limit,
         coverage_target=args.coverage_target,
         start_pose=None if args.start is None else tuple(args.start),
+        no_return_as_free=args.no_return_as_free,
     )
 
 
@@ -491,6 +492,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float, default=600.0, help="simulated seconds")
     p.add_argument("--coverage-target", type=float, default=0.95)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-return-as-free",
+        action="store_true",
+        help="camera rays with no return mark free space up to the range (voxblox-style; "
+        "default: they observe nothing, as in OctoMap)",
+    )
     _add_house_options(p)
     p.add_argument(
         "--video", action="store_true", help="also write video.mp4 (a GIF without ffmpeg)"

@@ -32,3 +32,22 @@ def test_datagen_writes_aligned_resumable_shards(tmp_path):
     assert paths[0].stat().st_mtime_ns == stamp
     assert json.loads((tmp_path / "index.json").read_text())["shards"] == [paths[0].name]
     assert len(load_shards(tmp_path)) == len(gt)
+
+
+def test_datagen_other_generator_settings_and_house_files(tmp_path):
+    import pytest
+    from PIL import Image
+
+    with pytest.raises(ValueError, match="generator must be one of"):
+        DatagenConfig(generator="nope")
+    cfg = DatagenConfig(split="test", houses=1, episode_time_s=2.0, points=16)
+    bare = generate(DatagenConfig(**{**cfg.__dict__, "generator": "wide-thin-bare"}), tmp_path)
+    assert [p.name for p in bare] == ["wide-thin-bare_test_house00009.npz"]
+    plan = np.full((80, 100), 255, np.uint8)
+    plan[:, 48:50] = 0
+    plan[30:50, 48:50] = 255
+    Image.fromarray(plan).save(tmp_path / "room.png")
+    files = DatagenConfig(**{**cfg.__dict__, "house_files": (str(tmp_path / "room.png"),)})
+    out = generate(files, tmp_path / "plans", progress=False)
+    assert [p.name for p in out] == ["room.npz"]
+    assert json.loads((tmp_path / "plans" / "index.json").read_text())["config"]["house_files"]

@@ -428,3 +428,23 @@ def test_cached_states_always_match_the_log_odds(scans):
         thr = np.float32(np.log(0.5 / 0.5))
         expected = np.where(np.isnan(m.logodds), UNKNOWN, np.where(m.logodds > thr, OCCUPIED, FREE))
         np.testing.assert_array_equal(m.states()[0], expected)
+
+
+def test_no_return_rays_are_free_only_when_asked():
+    """Looking away from the only wall gives no returns: OctoMap semantics observe nothing;
+    ``no_return_as_free`` marks free space out to the range and nothing occupied."""
+    wall = [Box((2.0, -10, -1), (2.2, 10, 10))]
+    cam = RGBDCamera(boxes_to_mesh(wall), CameraConfig(width=32, height=24, mount_height=1.0))
+    away = cam.render(0.0, 0.0, np.pi)
+    plain = OccupancyMap()
+    assert plain.integrate(away).newly_observed == 0
+    free = OccupancyMap(MapConfig(no_return_as_free=True))
+    stats = free.integrate(away)
+    assert stats.newly_observed > 0
+    states, first_key = free.states()
+    assert not (states == OCCUPIED).any()
+    keys = np.argwhere(states == FREE) + first_key
+    centers = (keys + 0.5) * free.voxel_size
+    assert centers[:, 0].max() < 0.1  # all behind the camera, towards -x
+    reach = np.linalg.norm(centers - [0.0, 0.0, 1.0], axis=1).max()
+    assert 5.5 < reach <= MapConfig().max_range + free.voxel_size

@@ -57,6 +57,9 @@ class MapConfig:
     occupied_threshold: float = 0.5
     max_range: float = 6.0
     hit_nudge: float = 0.005  # metres
+    # camera rays with no return (depth 0) mark free space up to max_range, as volumetric
+    # mappers such as voxblox can; off: they observe nothing (OctoMap semantics)
+    no_return_as_free: bool = False
     grow_margin: int = 32  # voxels added on each side when the map grows
 
     def __post_init__(self) -> None:
@@ -154,7 +157,8 @@ class OccupancyMap:
         rotation: np.ndarray,
         camera: CameraConfig,
     ) -> IntegrationStats:
-        """Insert a z-depth image. Zeros are "no return" and skipped; NaN and infinite values
+        """Insert a z-depth image. Zeros are "no return": skipped, or free space out to the
+        range with ``no_return_as_free``; NaN and infinite values
         are dropped and counted; negative depths and a wrong image shape raise ValueError
         (and leave the map untouched)."""
         depth = np.asarray(depth)
@@ -177,6 +181,7 @@ class OccupancyMap:
             self.config.max_range,
             self.voxel_size,
             self.config.hit_nudge,
+            self.config.no_return_as_free,
         )
         if rays[-1]:
             raise ValueError(f"depth image has {rays[-1]} negative values; expected metres >= 0")

@@ -210,11 +210,14 @@ def _rays(ends, keys, is_hit, r, origin, voxel):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True)
-def depth_to_rays(depth, dirs, norms, rot, origin, max_range, voxel, nudge):  # pragma: no cover
+def depth_to_rays(
+    depth, dirs, norms, rot, origin, max_range, voxel, nudge, miss_free=False
+):  # pragma: no cover
     """Rays of the returns of a z-depth image: endpoints (truncated at max_range; hits moved
     ``nudge`` metres into their surface), endpoint keys, hit flags, the key box (sensor
     included), and the numbers of NaN/inf pixels (dropped) and of negative ones. ``dirs`` are
-    the camera-frame pixel directions and ``norms`` their lengths."""
+    the camera-frame pixel directions and ``norms`` their lengths. Zero depth is "no return":
+    skipped, or with ``miss_free`` a ray of free space out to ``max_range``."""
     flat = depth.reshape(-1)
     ends, keys, is_hit = _ray_arrays(flat.size)
     r = dropped = negative = 0
@@ -223,9 +226,13 @@ def depth_to_rays(depth, dirs, norms, rot, origin, max_range, voxel, nudge):  # 
         if d != d or d == np.inf or d == -np.inf:
             dropped += 1
             continue
-        if d <= 0:
-            negative += d < 0
+        if d < 0:
+            negative += 1
             continue
+        if d == 0:
+            if not miss_free:
+                continue
+            d = (max_range + voxel) / norms[p]  # past the range: free up to it, no hit
         cx, cy, cz = dirs[p, 0] * d, dirs[p, 1] * d, dirs[p, 2] * d
         x = rot[0, 0] * cx + rot[0, 1] * cy + rot[0, 2] * cz
         y = rot[1, 0] * cx + rot[1, 1] * cy + rot[1, 2] * cz

@@ -29,7 +29,7 @@ import numpy as np
 from scenesense_explore.env import SceneSenseExploreEnv
 from scenesense_explore.env.robot import RobotConfig, collision_boxes
 from scenesense_explore.houses import House
-from scenesense_explore.mapping import Costmap2D, PredictedLayer
+from scenesense_explore.mapping import Costmap2D, MapConfig, PredictedLayer
 from scenesense_explore.metrics import EpisodeRecorder
 from scenesense_explore.planners import (
     METHODS,
@@ -115,6 +115,7 @@ class EpisodeConfig:
     clearance_margin_m: float = 0.08  # margin_time_s counts time closer than this to obstacles
     prediction: Mapping[str, Any] = field(default_factory=dict)  # overrides the method's
     start_pose: tuple[float, float, float] | None = None  # (x, y, yaw); None: the house's
+    no_return_as_free: bool = False  # camera rays with no return mark free space (MapConfig)
 
     def __post_init__(self) -> None:
         resolve_method(self.method, self.planner, self.planner_settings)  # a clear error now
@@ -193,6 +194,7 @@ class EpisodeRunner:
             observations=("pose",),
             camera=config.camera,
             render_mode="rgb_array",
+            map_config=MapConfig(no_return_as_free=config.no_return_as_free),
             coverage_target=config.coverage_target,
             time_limit_s=config.time_limit_s,
         )

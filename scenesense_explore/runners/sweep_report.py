@@ -240,28 +240,33 @@ def write_plots(
     colors = {n: plt.cm.tab10(i % 10) for i, n in enumerate(names)}
     paths = []
 
-    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
-    t = np.arange(int(config.time_limit_s) + 1)
-    for name in names:
-        traces = [r["coverage"] for r in ours if r["job"]["name"] == name]
-        if not traces:
-            continue
-        curves = np.array(
-            [np.pad(c, (0, max(0, len(t) - len(c))), mode="edge")[: len(t)] for c in traces]
+    traces = {"coverage": "3-D coverage", "area_coverage": "2-D floor area explored"}
+    for key, what in traces.items():
+        if not any(r.get(key) for r in ours):
+            continue  # rows from code that did not record this trace
+        fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
+        t = np.arange(int(config.time_limit_s) + 1)
+        for name in names:
+            runs = [r[key] for r in ours if r["job"]["name"] == name and r.get(key)]
+            if not runs:
+                continue
+            curves = np.array(
+                [np.pad(c, (0, max(0, len(t) - len(c))), mode="edge")[: len(t)] for c in runs]
+            )
+            mu, lo, hi = mean_band(curves)
+            ax.plot(t, 100 * mu, color=colors[name], label=f"{name} ({len(runs)})")
+            ax.fill_between(t, 100 * lo, 100 * hi, color=colors[name], alpha=0.18, lw=0)
+        ax.set(
+            xlabel="simulated time (s)",
+            ylabel=f"{what} (%)",
+            ylim=(0, 100),
+            title=f"{what} over time ({latency} latency): mean, band = 95 % interval",
         )
-        mu, lo, hi = mean_band(curves)
-        ax.plot(t, 100 * mu, color=colors[name], label=f"{name} ({len(traces)})")
-        ax.fill_between(t, 100 * lo, 100 * hi, color=colors[name], alpha=0.18, lw=0)
-    ax.set(
-        xlabel="simulated time (s)",
-        ylabel="coverage (%)",
-        ylim=(0, 100),
-        title=f"Coverage over time ({latency} latency): mean, band = 95 % interval",
-    )
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    paths.append(_save(fig, out / f"coverage_{latency}.png"))
+        ax.title.set_fontsize(10)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize=8)
+        fig.tight_layout()
+        paths.append(_save(fig, out / f"{key}_{latency}.png"))
 
     panels = ("stops", "pauses", "collisions")
     fig, axes = plt.subplots(1, len(panels), figsize=(3.4 * len(panels), 3.6), dpi=110)
