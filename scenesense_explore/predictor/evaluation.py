@@ -67,27 +67,27 @@ def evaluate_predictor(
     predictor: Predictor,
     data: str | Path | EvalData,
     *,
-    k: int = 4,
-    steps: int | None = None,
-    sampler: str | None = None,
-    guidance: float | None = None,
-    use_rgbd: bool = True,
-    inpaint: bool = True,
     threshold: float = 0.5,
-    seed: int = 0,
-    batch_size: int = 8,
     max_samples: int | None = None,
     with_fid: bool = True,
     progress: bool = True,
+    **sampling: Any,
 ) -> dict[str, Any]:
-    """Score the model's voted prediction (vote >= ``threshold``) and the running map.
+    """Score the model's voted prediction (vote >= ``threshold``), the running map and the
+    trivial rules; ``sampling`` are ``predict_votes``' keywords (k, steps, sampler, guidance,
+    use_rgbd, inpaint, seed, batch_size).
 
     The running map's prediction is its observed-occupied voxels. Returns a JSON-ready dict with
     ``model`` and ``running_map`` score blocks (f1, iou, precision, recall, their ``_unobserved``
-    versions, ``mmd``, ``vp_over_vo_mean``, ``fid`` and ``kid_x1000`` or None), the per-frame
-    v_p / v_o series, the FID/KID availability note and the settings used.
+    versions, band and column error rates, ``mmd``, ``vp_over_vo_mean``, ``fid`` and
+    ``kid_x1000`` or None), ``trivial`` (every rule's scores), the vote's ``calibration``, the
+    per-frame v_p / v_o series, the FID/KID availability note and the settings used.
     """
-    sampler, steps, guidance = predictor.sampling_settings(sampler, steps, guidance)
+    sampler, steps, guidance = predictor.sampling_settings(
+        sampling.pop("sampler", None), sampling.pop("steps", None), sampling.pop("guidance", None)
+    )
+    k, seed = sampling.setdefault("k", 4), sampling.setdefault("seed", 0)
+    use_rgbd, inpaint = sampling.get("use_rgbd", True), sampling.get("inpaint", True)
     if not isinstance(data, EvalData):
         data = load_eval_data(data, max_samples)
     use_clouds = use_rgbd and predictor.conditional
@@ -95,15 +95,11 @@ def evaluate_predictor(
     votes = predict_votes(
         predictor,
         data,
-        k=k,
         steps=steps,
         sampler=sampler,
         guidance=guidance,
-        use_rgbd=use_rgbd,
-        inpaint=inpaint,
-        seed=seed,
-        batch_size=batch_size,
         progress=progress,
+        **sampling,
     )
     n = len(data.gt)
     seconds = (time.perf_counter() - t0) / n
