@@ -79,7 +79,8 @@ def generate(cfg: DatagenConfig, out: Path, progress: bool = True) -> list[Path]
         tag = "" if cfg.generator == "default" else f"{cfg.generator}_"
         houses = [(f"{tag}{cfg.split}_house{seed:05d}", seed, seed) for seed in seeds]
     written = []
-    bar = tqdm(houses, desc=f"datagen {cfg.split}", unit="house", disable=not progress)
+    what = "files" if cfg.house_files else cfg.split
+    bar = tqdm(houses, desc=f"datagen {what}", unit="house", disable=not progress)
     for name, seed, spec in bar:
         path = out / f"{name}.npz"
         if path.exists():
