@@ -117,14 +117,21 @@ def main() -> None:
     parser.add_argument("--general", type=Path, nargs="*", default=[])
     parser.add_argument("--checkpoint", type=Path, default=None)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--reuse-validation",
+        action="store_true",
+        help="take the choice from OUT/validation.json instead of searching again",
+    )
     parser.add_argument("--out", type=Path, default=Path("experiments/results/predictor/scores"))
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     predictor = Predictor.load(args.checkpoint)
-    chosen, grid = choose_on_validation(predictor, load_eval_data(args.val), args.seed)
-    (args.out / "validation.json").write_text(
-        json.dumps({"chosen": chosen, "grid": grid}, indent=2)
-    )
+    if args.reuse_validation:
+        chosen = json.loads((args.out / "validation.json").read_text())["chosen"]
+    else:
+        chosen, grid = choose_on_validation(predictor, load_eval_data(args.val), args.seed)
+        record = {"chosen": chosen, "grid": grid}
+        (args.out / "validation.json").write_text(json.dumps(record, indent=2))
     lines = [
         "# Predictor scores against trivial rules",
         "",
