@@ -4,8 +4,8 @@ the Ray backend's overhead against the local one, and what a video costs an epis
 Anchor: the local backend with one worker, measured in the same run. The sweep is 6 short
 episodes (test house 9, seeds 0-5, ``conservative``, 8 simulated seconds, zero latency), so
 process start-up (imports, OMPL, the house) weighs as it does in a real sweep's short tail.
-The video figure is one 150 s episode of ``optimistic`` on house 9 with and without
-``--video`` (a frame every 0.5 simulated seconds).
+The video figure is one episode of ``optimistic`` on house 9 (150 s limit) with ``--video``
+(a frame every 0.5 simulated seconds) and the share of its wall time spent on frames.
 
     python benchmarks/sweep.py
 """
@@ -42,22 +42,34 @@ def sweep_rate(backend: str, workers: int) -> float:
 
 
 def video_cost() -> dict:
+    """Wall time of one episode with ``--video``, and the part spent drawing and encoding
+    frames (timed around the video callback in the same run: two runs in one process are two
+    different episodes, since OMPL seeds once per process)."""
     config = EpisodeConfig(method="optimistic", time_limit_s=150.0, latency=LatencyModel("zero"))
-    t0 = time.perf_counter()
-    run_episode(9, config)
-    plain = time.perf_counter() - t0
+    run_episode(9, EpisodeConfig(time_limit_s=5.0, latency=LatencyModel("zero")))  # warm up
+    spent = [0.0]
     with tempfile.TemporaryDirectory() as out:
         video = EpisodeVideo(Path(out) / "video.mp4", config.time_limit_s)
+
+        def timed(env) -> None:
+            t = time.perf_counter()
+            video(env)
+            spent[0] += time.perf_counter() - t
+
         t0 = time.perf_counter()
-        result = run_episode(9, config, on_step=video)
+        result = run_episode(9, config, on_step=timed)
+        t = time.perf_counter()
         video.close()
-        with_video = time.perf_counter() - t0
+        spent[0] += time.perf_counter() - t
+        wall = time.perf_counter() - t0
     return {
         "video_episode_sim_s": round(result.metrics["sim_time_s"], 1),
         "video_frames": video.writer.frames,
-        "episode_wall_s": round(plain, 2),
-        "episode_with_video_wall_s": round(with_video, 2),
-        "video_overhead_ratio": round(with_video / plain, 3),
+        "episode_with_video_wall_s": round(wall, 2),
+        "video_s": round(spent[0], 2),
+        "video_ms_per_frame": round(1000 * spent[0] / video.writer.frames, 1),
+        # the episode's wall time with the video over its time without the video's share
+        "video_overhead_ratio": round(wall / (wall - spent[0]), 3),
     }
 
 

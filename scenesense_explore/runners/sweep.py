@@ -346,7 +346,7 @@ def code_version() -> dict:
     """The package version and, in a git checkout, the commit and whether it had edits."""
     from scenesense_explore import __version__
 
-    here = Path(__file__).resolve().parent
+    here = Path(__file__).resolve().parents[1]  # the package: its edits make a run dirty
     version: dict[str, Any] = {"package": __version__, "commit": None, "dirty": None}
     try:
         commit = subprocess.run(
