@@ -265,6 +265,7 @@ def cmd_datagen(args: argparse.Namespace) -> int:
         record_every_s=args.record_every,
         seed=args.seed,
         generator=args.generator,
+        points=0 if args.no_points else DatagenConfig.points,
         house_files=tuple(args.house or ()),
         house_options=_house_options(args),
     )
@@ -516,6 +517,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", choices=SPLITS, default="train")
     p.add_argument("--houses", type=int, default=24, help="number of houses of the split")
     p.add_argument(
+        "--no-points",
+        action="store_true",
+        help="leave the RGB-D point clouds out (unconditional models need none)",
+    )
+    p.add_argument(
         "--generator",
         choices=tuple(GENERATORS),
         default="default",
@@ -617,7 +623,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         return int(args.func(args) or 0)
-    except (HouseLoadError, ValueError) as exc:
+    except (HouseLoadError, ValueError, FileNotFoundError) as exc:
         print(f"scenesense-explore: error: {exc}", file=sys.stderr)
         return 2
 

@@ -41,8 +41,11 @@ def test_datagen_other_generator_settings_and_house_files(tmp_path):
     with pytest.raises(ValueError, match="generator must be one of"):
         DatagenConfig(generator="nope")
     cfg = DatagenConfig(split="test", houses=1, episode_time_s=2.0, points=16)
-    bare = generate(DatagenConfig(**{**cfg.__dict__, "generator": "wide-thin-bare"}), tmp_path)
+    bare_cfg = DatagenConfig(**{**cfg.__dict__, "generator": "wide-thin-bare", "points": 0})
+    bare = generate(bare_cfg, tmp_path, progress=False)
     assert [p.name for p in bare] == ["wide-thin-bare_test_house00009.npz"]
+    with np.load(bare[0]) as shard:  # no point clouds asked for, none stored
+        assert "points" not in shard.files and len(shard["gt"]) == len(shard["pose"])
     plan = np.full((80, 100), 255, np.uint8)
     plan[:, 48:50] = 0
     plan[30:50, 48:50] = 255

@@ -108,3 +108,18 @@ def test_trivial_scores_name_the_best_rule():
     # truth is nearly all occupied where unknown: calling unknown occupied wins
     assert best_trivial(scores) == "unknown_is_occupied"
     assert scores["unknown_is_empty"]["f1_unobserved"] == pytest.approx(0.0)
+
+
+def test_train_on_a_folder_without_shards_is_a_clear_error(tmp_path, capsys):
+    from scenesense_explore.cli import main
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    args = ["train", "--out", str(tmp_path / "model"), "--steps", "1"]
+    assert main([*args, "--data", str(empty)]) == 2
+    assert "no .npz shards" in capsys.readouterr().err
+    assert main([*args, "--data", str(tmp_path / "missing")]) == 2
+    assert "datagen" in capsys.readouterr().err
+    (empty / "junk.npz").write_bytes(b"not a shard")
+    assert main([*args, "--data", str(empty)]) == 2
+    assert "not a readable datagen shard" in capsys.readouterr().err

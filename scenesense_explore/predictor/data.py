@@ -38,21 +38,28 @@ def write_shard(
 
 
 def shard_paths(data_dir: str | Path) -> list[Path]:
-    """The ``*.npz`` shards of a directory, sorted (or just the shard named); FileNotFoundError
-    if there are none."""
+    """The ``*.npz`` shards of a directory, sorted (or just the shard named);
+    FileNotFoundError saying how to make them if there are none."""
     data_dir = Path(data_dir)
     if data_dir.is_file():
         return [data_dir]
-    paths = sorted(data_dir.glob("*.npz"))
+    paths = sorted(data_dir.glob("*.npz")) if data_dir.is_dir() else []
     if not paths:
-        raise FileNotFoundError(f"no .npz shards in {data_dir}")
+        what = "no .npz shards in" if data_dir.is_dir() else "no such data folder:"
+        raise FileNotFoundError(
+            f"{what} {data_dir}; record some with "
+            f"`scenesense-explore datagen --split train --out {data_dir}`"
+        )
     return paths
 
 
 def read_shard(path: Path) -> dict[str, np.ndarray]:
     """The arrays of one shard (never unpickled), checked; ValueError names a bad shard."""
-    with np.load(path, allow_pickle=False) as z:
-        arrays = {key: z[key] for key in z.files if key in ("local_map", "gt", "points")}
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {key: z[key] for key in z.files if key in ("local_map", "gt", "points")}
+    except (OSError, ValueError, EOFError) as exc:
+        raise ValueError(f"{path}: not a readable datagen shard ({exc})") from exc
     check_shard_arrays(arrays, path)
     return arrays
 

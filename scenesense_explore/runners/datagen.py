@@ -27,7 +27,8 @@ class DatagenConfig:
     first_seed: int = 0
     episode_time_s: float = 150.0
     record_every_s: float = 1.0
-    points: int = 2048  # RGB-D points kept per sample (random subsample)
+    points: int = 2048  # RGB-D points kept per sample (random subsample); 0: none, as
+    # unconditional models need (shards are then about a third of the size)
     seed: int = 0
     generator: str = "default"  # the procedural houses' setting (houses.GENERATORS)
     house_files: tuple[str, ...] = ()  # meshes or floor plans instead of the split's houses
@@ -48,23 +49,26 @@ def _recorder(cfg: DatagenConfig, rng: np.random.Generator):
         next_time[0] += cfg.record_every_s
         pose = env.robot.pose
         first_key = env.map.crop_first_key(pose[:2], PAPER_CROP_SHAPE)
-        crop = env.map.crop_keys(first_key, PAPER_CROP_SHAPE)
-        gt = env.house.ground_truth.crop_keys(first_key, PAPER_CROP_SHAPE)
-        origin = first_key * env.map.voxel_size
-        xyz, rgb = env.frame.points()
-        local = xyz - origin
-        extent = np.array(PAPER_CROP_SHAPE) * env.map.voxel_size
-        keep = np.all((local >= 0) & (local < extent), axis=1)
-        pts = np.concatenate([local[keep], rgb[keep]], axis=1).astype(np.float32)
-        if len(pts) == 0:
-            pts = np.zeros((1, 6), np.float32)
-        pick = rng.choice(len(pts), size=cfg.points, replace=len(pts) < cfg.points)
-        rows["local_map"].append(crop)
-        rows["gt"].append(gt)
-        rows["points"].append(pts[pick])
+        rows["local_map"].append(env.map.crop_keys(first_key, PAPER_CROP_SHAPE))
+        rows["gt"].append(env.house.ground_truth.crop_keys(first_key, PAPER_CROP_SHAPE))
         rows["pose"].append(pose.astype(np.float32))
+        if cfg.points:
+            rows["points"].append(_crop_points(env, first_key, cfg.points, rng))
 
     return rows, on_step
+
+
+def _crop_points(env, first_key: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` of the frame's RGB-D points inside the crop, in the crop frame (random subset)."""
+    origin = first_key * env.map.voxel_size
+    xyz, rgb = env.frame.points()
+    local = xyz - origin
+    extent = np.array(PAPER_CROP_SHAPE) * env.map.voxel_size
+    keep = np.all((local >= 0) & (local < extent), axis=1)
+    pts = np.concatenate([local[keep], rgb[keep]], axis=1).astype(np.float32)
+    if len(pts) == 0:
+        pts = np.zeros((1, 6), np.float32)
+    return pts[rng.choice(len(pts), size=n, replace=len(pts) < n)]
 
 
 def generate(cfg: DatagenConfig, out: Path, progress: bool = True) -> list[Path]:
@@ -104,7 +108,7 @@ def generate(cfg: DatagenConfig, out: Path, progress: bool = True) -> list[Path]
             tmp,
             np.stack(rows["local_map"]),
             np.stack(rows["gt"]),
-            np.stack(rows["points"]),
+            np.stack(rows["points"]) if rows["points"] else None,
             pose=np.stack(rows["pose"]),
         )
         tmp.replace(path)
