@@ -264,7 +264,8 @@ def write_plots(
         )
         ax.title.set_fontsize(10)
         ax.grid(alpha=0.3)
-        ax.legend(loc="lower right", fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="lower right", fontsize=8)
         fig.tight_layout()
         paths.append(_save(fig, out / f"{key}_{latency}.png"))
 
@@ -315,7 +316,8 @@ def write_plots(
     )
     ax.title.set_fontsize(9)
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=7, ncol=min(4, len(names)))
+    if ax.get_legend_handles_labels()[0]:  # no rows yet under this latency model
+        ax.legend(fontsize=7, ncol=min(4, len(names)))
     fig.tight_layout()
     paths.append(_save(fig, out / f"time_to_90_by_house_{latency}.png"))
     return paths
