@@ -45,9 +45,9 @@ def shard_paths(data_dir: str | Path) -> list[Path]:
         return [data_dir]
     paths = sorted(data_dir.glob("*.npz")) if data_dir.is_dir() else []
     if not paths:
-        what = "no .npz shards in" if data_dir.is_dir() else "no such data folder:"
+        missing = "" if data_dir.is_dir() else " (no such folder)"
         raise FileNotFoundError(
-            f"{what} {data_dir}; record some with "
+            f"no .npz shards in {data_dir}{missing}; record some with "
             f"`scenesense-explore datagen --split train --out {data_dir}`"
         )
     return paths
