@@ -44,14 +44,18 @@ def reachable_cells(
 ) -> np.ndarray:
     """(nx, ny) cells a robot of this physical radius can reach from ``start_xy`` (the
     connected navigable area holding the start, or the nearest one)."""
-    nav = gt.navigable(robot_radius, robot_height)
-    if not nav.any():
-        return nav
-    labels, _ = ndimage.label(nav)
+    labels, _ = ndimage.label(gt.navigable(robot_radius, robot_height))
+    return _component(gt, labels, start_xy)
+
+
+def _component(gt: GroundTruth, labels: np.ndarray, start_xy: np.ndarray) -> np.ndarray:
+    """The labelled navigable area holding ``start_xy``, or the nearest one."""
+    if not labels.any():
+        return labels > 0
     i, j = gt.index_of(np.array([start_xy[0], start_xy[1], 0.0]))[:2]
-    inside = 0 <= i < nav.shape[0] and 0 <= j < nav.shape[1]
-    if not (inside and nav[i, j]):
-        cells = np.argwhere(nav)
+    inside = 0 <= i < labels.shape[0] and 0 <= j < labels.shape[1]
+    if not (inside and labels[i, j]):
+        cells = np.argwhere(labels)
         i, j = cells[np.argmin(np.hypot(*(cells - [i, j]).T))]
     return labels == labels[i, j]
 
@@ -103,6 +107,8 @@ class CoverageTracker:
         band_top = (self.robot[1] if self.robot else 1.0) - gt.origin[2]
         self._k_band = int(np.ceil(band_top / gt.voxel_size - 1e-6)) - 1
         self._masks: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        # the robot's navigable areas, labelled once per house (resets only look them up)
+        self._areas = None if self.robot is None else ndimage.label(gt.navigable(*self.robot))[0]
         self._use(None)
         self.reset()
 
@@ -118,8 +124,8 @@ class CoverageTracker:
     def reset(self, start_xy: np.ndarray | None = None) -> None:
         """Forget everything observed (a new episode in the same house), starting at
         ``start_xy`` (which picks the reachable area, when the tracker knows the robot)."""
-        if self.robot is not None and start_xy is not None:
-            self._use(reachable_cells(self.gt, start_xy, *self.robot))
+        if self._areas is not None and start_xy is not None:
+            self._use(_component(self.gt, self._areas, start_xy))
         self.observed = np.zeros_like(self.observable)
         self.column_seen = np.zeros_like(self.floor_cells)
         self.count = self.floor_count = self.area_count = 0
