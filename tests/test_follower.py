@@ -64,11 +64,13 @@ def drive(
     yaw: float,
     config: FollowerConfig | None = None,
     run_up: float = 0.0,
+    offset: tuple[float, float] = (0.0, 0.0),
 ) -> Run:
-    """Follow ``path`` from its start, then let the robot brake to a stop. ``run_up``: first
-    drive straight along ``yaw`` at this speed (m/s) for a second, and move the path to start
-    where the robot then is, so that it meets the path moving (0: from rest)."""
-    robot.reset(np.array([path[0, 0], path[0, 1], yaw]))
+    """Follow ``path`` from its start (moved by ``offset`` metres), then let the robot brake
+    to a stop. ``run_up``: first drive straight along ``yaw`` at this speed (m/s) for a
+    second, and move the path to start where the robot then is, so that it meets the path
+    moving (0: from rest)."""
+    robot.reset(np.array([path[0, 0] + offset[0], path[0, 1] + offset[1], yaw]))
     if run_up > 0:
         for _ in range(10):
             robot.step(run_up, 0.0, CONTROL_S)
@@ -232,7 +234,8 @@ def test_rolling_shortens_the_turn_in_place_at_a_start_from_rest(robot):
     assert longest_stop(rolled.speeds) <= longest_stop(braked.speeds) - 0.2 + 1e-9
 
 
-# runs (path, yaw, run-up speed) on which roll_speed = 0 must give the old commands
+# runs (path, yaw, run-up speed) on which roll_speed = 0 and align_turn_rate = 0 must give the
+# old commands
 OLD_RUNS = {
     "corner": (corner(1.5, 90), 0.0, 0.0),
     "start": (start_at(90), 0.0, 0.0),
@@ -248,7 +251,7 @@ def fingerprint(commands: np.ndarray) -> tuple[float, ...]:
     return (len(commands), *commands.sum(0), *(k[:, None] * commands).sum(0))
 
 
-def test_roll_speed_zero_gives_the_commands_of_old(robot):
+def test_no_rolling_and_no_slack_give_the_commands_of_old(robot):
     # the fingerprints of the follower before rolling, on the same runs
     old = {
         "corner": (47, 28.36987949, 17.30034414, 638.2966581, 439.1740127),
@@ -258,5 +261,21 @@ def test_roll_speed_zero_gives_the_commands_of_old(robot):
         "moving start": (36, 13.37955407, -23.34116464, 341.921619, -159.5369962),
     }
     for name, (path, yaw, run_up) in OLD_RUNS.items():
-        run = drive(robot, path, yaw, FollowerConfig(roll_speed=0.0), run_up=run_up)
+        old_config = FollowerConfig(roll_speed=0.0, align_turn_rate=0.0)
+        run = drive(robot, path, yaw, old_config, run_up=run_up)
         assert fingerprint(run.commands) == pytest.approx(old[name], rel=1e-9, abs=1e-9), name
+
+
+def test_a_robot_on_the_edge_of_its_allowance_is_not_held_still(robot):
+    # 0.1 m before a 20° bend towards it, 0.075 m off the path (the edge of what the follower
+    # allows itself), heading 10° outside the bearing of its target, whose line grazes that
+    # edge: the proportional turn approached the bearing ever more slowly while the
+    # straight-ahead braking cap held the robot still; now it turns past it and goes
+    bend = np.radians(20)
+    path = np.array([[-0.3, 0.0], [0.0, 0.0], 1.5 * np.array([np.cos(bend), np.sin(bend)])])
+    start = dict(yaw=np.radians(10), offset=(0.2, 0.075))
+    run = drive(robot, path, **start)
+    held = drive(robot, path, config=FollowerConfig(align_turn_rate=0.0), **start)
+    assert run.done and run.worst <= MARGIN - 0.004
+    assert longest_stop(run.speeds) <= 0.4 + 1e-9  # the 10° turn that makes room
+    assert longest_stop(held.speeds) >= 3.0

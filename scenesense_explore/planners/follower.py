@@ -62,6 +62,12 @@ class FollowerConfig:
     # The follower plans to keep this far (m) inside max_deviation, for what its braking
     # model leaves out (the body's velocity lags its command; it turns while it brakes).
     deviation_buffer: float = 0.005
+    # Turn rate (rad/s) towards the target at least, while the straight-ahead braking cap
+    # holds the robot under roll_speed: on the edge of its allowance, with the heading a
+    # little outside the bearing of a target whose line grazes that edge, the proportional
+    # turn approaches the bearing ever more slowly and the robot stood still for seconds;
+    # this turns it past the bearing, into the margin, where the cap lets it go. 0: off.
+    align_turn_rate: float = 0.6
     # False: the plain pure pursuit of old (cuts corners; no braking caps), for comparison.
     corner_braking: bool = True
     # Rolling speed (m/s) in turns: the linear command is raised to it (where the capped
@@ -120,16 +126,19 @@ class PathFollower:
         self._reach = self.config.stopping_distance(self.config.cruise_speed)
 
     def rest(self, xy: np.ndarray) -> np.ndarray:
-        """The path still to drive: from the point of the current segment nearest ``xy`` on
-        (the robot stays within the margin of the path, so this, not the robot's small offset
-        from it, is what must stay clear)."""
-        k = min(self.progress, len(self.path) - 2)
-        if k < 0:
+        """The path still to drive: from the point nearest ``xy`` of the stretch being
+        followed (up to the end of the current segment, from as far back as the robot can be:
+        the lookahead moves on to a segment up to a lookahead before the robot reaches it) on.
+        The robot stays within the margin of the path, so this, not the robot's small offset
+        from it, is what must stay clear."""
+        if len(self.path) < 2:
             return self.path.copy()
-        a, b = self.path[k], self.path[k + 1]
-        seg = b - a
-        t = float(np.clip(np.dot(xy[:2] - a, seg) / max(np.dot(seg, seg), 1e-12), 0.0, 1.0))
-        return np.vstack([a + t * seg, self.path[k + 1 :]])
+        k = min(self.progress, len(self.path) - 2)
+        xy = np.asarray(xy, float)[:2]
+        back = self._arc[k] - self.config.lookahead - self._reach
+        _, along = self._foot(xy, max(back, 0.0), self._arc[k + 1])
+        later = self._arc > along + 1e-9
+        return np.vstack([self._point_at(along)[None], self.path[later]])
 
     def deviation(self, xy: np.ndarray) -> float:
         """Planar distance (m) from ``xy`` to the nearest point of the path."""
@@ -183,7 +192,7 @@ class PathFollower:
             self.progress += 1
         target, along = self._lookahead_point(xy)
         speed = cfg.cruise_speed * min(1.0, to_end / cfg.slow_down_distance + 0.3)
-        start, radius = 0.0, np.inf
+        start, radius, held = 0.0, np.inf, np.inf
         if self._braking:
             # the stretch of path the robot is following, from behind the segment it is on to a
             # braking distance past the target (not another part that happens to pass close
@@ -194,9 +203,12 @@ class PathFollower:
             dist, foot = self._foot(xy, start, along)
             radius = max(cfg.max_deviation - cfg.deviation_buffer, dist)
             target = self._chord_in_margin(xy, target, (foot, along), band, radius)
-            speed = min(speed, self._corner_cap(xy, radius), self._heading_cap(pose, band, radius))
+            held = self._heading_cap(pose, band, radius)
+            speed = min(speed, self._corner_cap(xy, radius), held)
         err = heading_error(pose, target)
         angular = float(np.clip(cfg.turn_gain * err, -cfg.max_turn_rate, cfg.max_turn_rate))
+        if self._braking and held < cfg.roll_speed and abs(angular) < cfg.align_turn_rate:
+            angular = float(np.copysign(cfg.align_turn_rate, err))
         linear = speed * max(0.0, np.cos(err)) ** cfg.heading_exponent
         floor = cfg.roll_speed if self._braking and speed >= cfg.roll_speed else 0.0
         return _Steer(float(linear), angular, err, float(floor), start, float(radius))

@@ -319,10 +319,11 @@ class EpisodeRunner:
         self.env.overlays.update(goal=plan.goal, path=plan.path)
         self.failures = 0
 
-    def from_here(self, plan: Plan) -> Plan | None:
+    def from_here(self, plan: Plan, smooth_only: bool = False) -> Plan | None:
         """The plan, starting where the robot is now rather than where it was planned from
         (planning took time, or it was planned from the goal ahead); None if the planner
-        rejects every joined path.
+        rejects every joined path (or, with ``smooth_only``, every join that the robot can
+        drive without stopping to turn).
 
         A path that leaves at an angle sharper than a corner is joined, where the planner
         accepts it, by a rolling turn: on along the robot's heading while it slows to the
@@ -332,7 +333,7 @@ class EpisodeRunner:
         lead-in as long as its stopping distance, along the path it was following (else
         straight along its heading), and brakes and turns at its end; a robot at rest turns
         in place."""
-        pose = self.env.robot.pose
+        pose = self.anchor_pose()
         here = pose[None, :2]
         if len(plan.path) < 2:  # turn in place: here
             return replace(plan, path=here.copy(), goal=pose[:2].copy())
@@ -350,11 +351,27 @@ class EpisodeRunner:
             for joined in self.rolling_joins(plan.path, pose, speed):
                 if self.planner.still_valid(self.env.map, pose, replace(plan, path=joined)):
                     return replace(plan, path=joined)
+            if smooth_only:
+                return None
         for lead in tries:
             joined = replace(plan, path=np.vstack([lead, plan.path[1:]]))
             if self.planner.still_valid(self.env.map, pose, joined):
                 return joined
         return None
+
+    def anchor_pose(self) -> np.ndarray:
+        """Where the robot counts as standing when it plans or joins a new path while it
+        follows one: the point of that path nearest it, with its heading. The follower keeps
+        it within its margin of a path the planner checked, so planning from its raw pose,
+        which may lie inside the margin, would make a needless escape manoeuvre; a robot
+        further off than that, or with nothing to follow, plans from where it is."""
+        pose = self.env.robot.pose
+        if self.follower is None or self.current.status == "escape":
+            return pose
+        if self.follower.deviation(pose[:2]) > self.cfg.follower.max_deviation:
+            return pose
+        foot = self.follower.rest(pose[:2])[0]
+        return np.array([foot[0], foot[1], pose[2]])
 
     def rolling_joins(self, path: np.ndarray, pose: np.ndarray, speed: float):
         """Paths from the robot onto ``path`` by a rolling turn (see ``from_here``): on each
@@ -489,13 +506,13 @@ class EpisodeRunner:
         to its goal, the robot plans from the goal, so that the next plan is ready when it
         arrives."""
         now = self.env.sim_time
-        pose = self.env.robot.pose
         t0 = time.perf_counter()
         if self.current is not None and not self.path_still_valid():
             if not self.keep_clear_part():
                 self.drop("path_invalid")
             self.reason = "path_invalid"
             self.next_plan = self._next_record = None
+        pose = self.anchor_pose()
         arrival = self._arrival_pose()
         plan = self.plan_from(pose if arrival is None else arrival)
         compute = time.perf_counter() - t0
@@ -561,15 +578,16 @@ class EpisodeRunner:
                 self.next_plan, self._next_record = plan, self.rec.plans[-1]
             return
         adopted = False
+        switch = None if not busy or not plan.followable else self._switch(plan)
         if plan.status == "no_frontiers":
             self.end_reason = "frontiers exhausted"
-        elif plan.followable and (
-            not busy or plan.status == "escape" or self._clearly_better(plan)
-        ):
+        elif plan.followable and (not busy or plan.status == "escape" or switch is not None):
             if plan.status == "escape":  # out of the margin from where the robot is now
                 joined = replace(plan, path=np.vstack([self.env.robot.pose[:2], plan.path[1:]]))
             else:
-                joined = self.from_here(plan)
+                # a goal that is merely better is not worth stopping to turn round for
+                moving = self.env.robot.speed >= self.cfg.loop.moving_speed
+                joined = self.from_here(plan, smooth_only=switch == "better" and moving)
             if joined is not None:
                 self.remember_rest()
                 self.follow(joined)
@@ -597,15 +615,16 @@ class EpisodeRunner:
         if self.failures >= self.cfg.loop.max_failures:
             self.end_reason = f"stuck ({status})"
 
-    def _clearly_better(self, plan: Plan) -> bool:
-        """Switch goals only when the current goal is no longer wanted or the new one is worth
-        clearly more, so goals do not flicker."""
+    def _switch(self, plan: Plan) -> str | None:
+        """Whether to leave the current goal for the plan's: ``"must"`` when the current goal
+        is no longer wanted, ``"better"`` when the new one is worth clearly more (so goals do
+        not flicker), None to keep the current goal."""
         current = self.current or self.looking
         if current.status == "escape":
-            return False
+            return None
         near = self.cfg.loop.same_goal_m
         if np.hypot(*(plan.goal - current.goal)) < near:
-            return False
+            return None
         now_worth = [
             c.utility for c in plan.candidates if np.hypot(*(c.goal - current.goal)) < near
         ]
@@ -614,9 +633,11 @@ class EpisodeRunner:
             # open (the frontier explorer's goals move as their frontier shrinks) keeps it
             goal_open = getattr(self.planner, "goal_still_open", None)
             if goal_open is None or not goal_open(self.env.map, current):
-                return True
+                return "must"
             now_worth = [current.utility]
-        return plan.utility > (1.0 + self.cfg.loop.switch_margin) * max(now_worth)
+        if plan.utility > (1.0 + self.cfg.loop.switch_margin) * max(now_worth):
+            return "better"
+        return None
 
     def use_next_plan(self) -> bool:
         """On arrival: switch to the plan made from the goal, if it is still good."""
