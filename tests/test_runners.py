@@ -13,6 +13,7 @@ from scenesense_explore.planners import Candidate, Plan
 from scenesense_explore.runners import (
     LOOPS,
     EpisodeConfig,
+    EpisodeRunner,
     LatencyModel,
     LoopConfig,
     run_episode,
@@ -346,3 +347,48 @@ def test_a_moving_robot_rolls_onto_a_path_behind_a_corner_instead_of_turning_in_
         result = run_episode(closed_room, cfg, planner=Turn())
         speeds[radii] = result.metrics["stop_time_s"]
     assert speeds[()] >= 0.3 and speeds[(0.25, 0.12)] == 0.0  # a stop, then none
+
+
+class ShortPathsOnly(ScriptedPlanner):
+    """Accepts only paths of at most three points: a lead-in and a turn in place, never the
+    many-vertex arc of a rolling join."""
+
+    def still_valid(self, occ_map, pose, plan):
+        return len(plan.path) <= 3
+
+
+def test_a_merely_better_goal_behind_a_moving_robot_is_not_worth_a_turn_round(closed_room):
+    behind = (-1.2, -1.2)  # the robot drives from the centre towards A at (1.2, 1.2)
+
+    def script(wanted):
+        def plans(call):
+            if call == 0:
+                return A, 1.0, [Candidate(A, 1.0)]
+            # much better, but reachable only by braking and turning round
+            return behind, 10.0, [Candidate(behind, 10.0)] + wanted
+
+        return plans
+
+    cfg = EpisodeConfig(
+        latency=LatencyModel("zero"),
+        loop=LoopConfig(kind="receding_horizon", replan_period_s=0.5, initial_spin=False),
+        time_limit_s=1.5,
+    )
+    kept = run_episode(closed_room, cfg, planner=ShortPathsOnly(script([Candidate(A, 1.0)])))
+    assert sum(p["adopted"] for p in kept.recorder.plans) == 1, "A is still wanted: kept"
+    left = run_episode(closed_room, cfg, planner=ShortPathsOnly(script([])))
+    assert sum(p["adopted"] for p in left.recorder.plans) == 2, "A is no longer wanted: left"
+
+
+def test_the_robot_plans_from_the_path_it_follows_not_from_inside_the_margin(closed_room):
+    cfg = EpisodeConfig(latency=LatencyModel("zero"), loop=LoopConfig(kind="receding_horizon"))
+    runner = EpisodeRunner(closed_room, cfg, ScriptedPlanner(lambda call: (A, 1.0, [])))
+    pose = runner.env.robot.pose.copy()
+    beside = pose[:2] + np.array([0.0, 0.05])  # a path 0.05 m beside the robot, along x
+    runner.follow(Plan("ok", np.stack([beside - (1.0, 0.0), beside + (1.0, 0.0)])))
+    np.testing.assert_allclose(runner.anchor_pose(), [*beside, pose[2]], atol=1e-9)
+    # further off than the follower's margin: the robot plans from where it is
+    runner.follow(Plan("ok", np.stack([beside + (-1.0, 0.1), beside + (1.0, 0.1)])))
+    np.testing.assert_allclose(runner.anchor_pose(), pose)
+    runner.drop("arrived")
+    np.testing.assert_allclose(runner.anchor_pose(), pose)
