@@ -69,6 +69,9 @@ class LoopConfig:
     same_goal_m: float = 0.5  # goals closer than this are the same goal
     check_period_s: float = 0.5  # stop_and_plan: how often the path and goal are re-checked
     initial_spin: bool = True  # turn a full circle before the first plan, as explorers do
+    # receding horizon: on arrival turn to face the goal's point (as stop-and-plan does) before
+    # the next plan, instead of going straight on with a plan made from the goal
+    face_on_arrival: bool = False
     face_tolerance_deg: float = 20.0  # turning to look ends with the point this close ahead
     face_gain: float = 2.5  # turn rate per radian of heading error, as a share of the maximum
     max_failures: int = 30  # consecutive failed plans, with nothing to follow, end as stuck
@@ -548,7 +551,9 @@ class EpisodeRunner:
         if keep < stop + cfg.arrival_tolerance:
             return False
         part = polyline_prefix(rest, keep)
-        self.current = replace(self.current, path=part, goal=part[-1], look_on_arrival=False)
+        self.current = replace(
+            self.current, path=part, goal=part[-1], face=None, look_on_arrival=False
+        )
         self.follower = PathFollower(part, self.cfg.follower)
         return True
 
@@ -556,7 +561,7 @@ class EpisodeRunner:
         """Where the robot will stand at the end of its path, once it is close to it (and
         has no plan for then yet): None otherwise."""
         plan, follower = self.current, self.follower
-        if plan is None or plan.status == "escape" or plan.look_on_arrival:
+        if plan is None or plan.status == "escape" or self._looks_on_arrival(plan):
             return None
         if self.next_plan is not None or len(plan.path) < 2:
             return None
@@ -565,6 +570,12 @@ class EpisodeRunner:
             return None
         a, b = plan.path[-2], plan.path[-1]
         return np.array([b[0], b[1], np.arctan2(b[1] - a[1], b[0] - a[0])])
+
+    def _looks_on_arrival(self, plan: Plan) -> bool:
+        """The robot turns to face the plan's point when it reaches the path's end."""
+        if plan.face is None or plan.status == "escape":
+            return False
+        return plan.look_on_arrival or self.cfg.loop.face_on_arrival
 
     def _receive(self, pending: _Pending) -> None:
         """A plan became usable: switch to it, keep the current one, keep it for the arrival,
@@ -664,7 +675,7 @@ class EpisodeRunner:
             if self.follower.done:
                 plan = self.current
                 self.drop("arrived")
-                if plan.look_on_arrival and plan.face is not None:
+                if self._looks_on_arrival(plan):
                     self.looking = plan
                 else:
                     self.use_next_plan()
