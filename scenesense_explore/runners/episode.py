@@ -12,7 +12,9 @@ method is compared in the same loop:
   is usable at t + its latency. The robot switches to the new plan when its path is no
   longer valid, its goal is no longer wanted, or the new goal is worth ``1 + switch_margin``
   times the current one. It stands still only when it has nothing valid to follow, or when
-  the planner asks it to turn in place to look at a goal.
+  it turns in place to look: at a goal the planner asks it to look at, and (by default) at
+  its goal's point on arrival. While it follows a path it plans from the point of that path
+  nearest it, not from a pose that may lie inside the planner's safety margin.
 """
 
 from __future__ import annotations
@@ -70,8 +72,9 @@ class LoopConfig:
     check_period_s: float = 0.5  # stop_and_plan: how often the path and goal are re-checked
     initial_spin: bool = True  # turn a full circle before the first plan, as explorers do
     # receding horizon: on arrival turn to face the goal's point (as stop-and-plan does) before
-    # the next plan, instead of going straight on with a plan made from the goal
-    face_on_arrival: bool = False
+    # the next plan, instead of going straight on with a plan made from the goal (chosen on
+    # validation houses: faster to 80 and 90 % coverage, no longer stopped)
+    face_on_arrival: bool = True
     face_tolerance_deg: float = 20.0  # turning to look ends with the point this close ahead
     face_gain: float = 2.5  # turn rate per radian of heading error, as a share of the maximum
     max_failures: int = 30  # consecutive failed plans, with nothing to follow, end as stuck
