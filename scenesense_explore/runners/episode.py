@@ -5,7 +5,7 @@ simulated time by a latency model, so a slow computer costs the robot time.
 Two loops share the env, the path follower, the metrics and the latency accounting, so every
 method is compared in the same loop:
 
-* ``stop_and_plan`` (the default: measured, it stops less, see ``LoopConfig``): plan, wait
+* ``stop_and_plan`` (the default, see ``LoopConfig``): plan, wait
   for the computer, drive to the goal, turn to face it, plan again.
 * ``receding_horizon``: every ``replan_period_s`` of simulated time the planner
   plans again while the robot keeps following its current path; a plan requested at time t
@@ -60,9 +60,11 @@ _EPS = 1e-9
 class LoopConfig:
     """How the exploration loop cycles. Seconds, metres, degrees.
 
-    The receding-horizon period and margin were chosen on validation houses, where no setting
-    beat the stop-and-plan loop, which therefore stays the default (see
-    ``experiments/results/loop/`` and ``experiments/results/baselines/``).
+    The receding-horizon period and margin, and facing on arrival, were chosen on validation
+    houses. The receding horizon stops less than stop-and-plan on the test houses, but on
+    validation houses the optimistic one is slower to 90 % coverage, so stop-and-plan stays
+    the default (see ``experiments/results/loop/``, ``experiments/results/loop_validation/``
+    and ``experiments/results/baselines/``).
     """
 
     kind: str = LOOPS[0]
