@@ -255,15 +255,23 @@ def test_baselines_explore_a_test_house(method):
 @pytest.mark.slow
 def test_follower_stays_within_the_margin_on_the_reproduced_corner_case():
     """House 9, seed 0, conservative, fixed latency 0.05 s, old loop: pure pursuit used to cut
-    a wardrobe corner by 0.155 m (margin 0.08 m) at 123.9 s."""
-    cfg = EpisodeConfig(
-        method="conservative",
-        loop=LoopConfig(kind="stop_and_plan"),
-        latency=LatencyModel("fixed", 0.05),
-        time_limit_s=200.0,
+    a wardrobe corner by 0.155 m (margin 0.08 m) at 123.9 s. In a fresh process: OMPL takes
+    its seed once per process, so after other tests the same config is another episode."""
+    script = (
+        "import json\n"
+        "from scenesense_explore.runners import EpisodeConfig, LatencyModel, LoopConfig, "
+        "run_episode\n"
+        "cfg = EpisodeConfig(method='conservative', loop=LoopConfig(kind='stop_and_plan'), "
+        "latency=LatencyModel('fixed', 0.05), time_limit_s=200.0)\n"
+        "m = run_episode(9, cfg).metrics\n"
+        "print(json.dumps({k: m[k] for k in ('collisions', 'max_path_deviation_m', "
+        "'ompl_seeded')}))\n"
     )
-    m = run_episode(9, cfg).metrics
-    assert m["collisions"] == 0
+    out = subprocess.run(
+        [sys.executable, "-c", script], check=True, capture_output=True, text=True, timeout=600
+    )
+    m = json.loads(out.stdout.strip().splitlines()[-1])
+    assert m["ompl_seeded"] and m["collisions"] == 0
     assert m["max_path_deviation_m"] <= 0.08
 
 
