@@ -77,9 +77,6 @@ class LoopConfig:
     # the next plan, instead of going straight on with a plan made from the goal (chosen on
     # validation houses: faster to 80 and 90 % coverage, no longer stopped)
     face_on_arrival: bool = True
-    # receding horizon: leave a goal as soon as the planner says it closed, even when one of
-    # this cycle's goals lies beside it
-    leave_closed_goals: bool = False
     face_tolerance_deg: float = 20.0  # turning to look ends with the point this close ahead
     face_gain: float = 2.5  # turn rate per radian of heading error, as a share of the maximum
     max_failures: int = 30  # consecutive failed plans, with nothing to follow, end as stuck
@@ -644,12 +641,6 @@ class EpisodeRunner:
         near = self.cfg.loop.same_goal_m
         if np.hypot(*(plan.goal - current.goal)) < near:
             return None
-        # a planner that can tell whether its goal is still open (the frontier explorer: a
-        # fifth of its frontier left) has the goal left once it closed, as stop-and-plan does
-        goal_open = getattr(self.planner, "goal_still_open", None)
-        if self.cfg.loop.leave_closed_goals and goal_open is not None:
-            if current.status == "ok" and not goal_open(self.env.map, current):
-                return "must"
         now_worth = [
             c.utility for c in plan.candidates if np.hypot(*(c.goal - current.goal)) < near
         ]
