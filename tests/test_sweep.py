@@ -174,8 +174,16 @@ def _sweep_command(config: Path, out: Path, backend: str) -> list[str]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("backend", "sig"), [("local", "KILL"), ("ray", "KILL"), ("local", "INT")])
-def test_kill_and_resume_equals_an_uninterrupted_sweep(tmp_path, backend, sig):
+@pytest.mark.parametrize(
+    ("backend", "sig", "whom"),
+    [
+        ("local", "KILL", "group"),
+        ("ray", "KILL", "group"),
+        ("local", "INT", "group"),  # Ctrl-C in a terminal
+        ("local", "INT", "driver"),  # kill -INT to the driver alone: it stops its workers
+    ],
+)
+def test_kill_and_resume_equals_an_uninterrupted_sweep(tmp_path, backend, sig, whom):
     pytest.importorskip("ray") if backend == "ray" else None
     config = write_toml(tmp_path / "tiny.toml", TINY)
     reference = run_sweep(SweepConfig.from_toml(config), tmp_path / "ref", progress=False)
@@ -191,10 +199,15 @@ def test_kill_and_resume_equals_an_uninterrupted_sweep(tmp_path, backend, sig):
     while not read_rows(out / RESULTS_FILE) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert read_rows(out / RESULTS_FILE), "no episode finished before the kill"
-    os.killpg(proc.pid, getattr(signal, f"SIG{sig}"))
+    (os.killpg if whom == "group" else os.kill)(proc.pid, getattr(signal, f"SIG{sig}"))
     proc.wait(timeout=60)
     if sig == "INT":
         assert proc.returncode == 130 and b"rerun the same command" in proc.stderr.read()
+    if whom == "driver":
+        deadline = time.monotonic() + 10
+        while _group_alive(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not _group_alive(proc.pid), "a worker outlived the interrupted driver"
     time.sleep(0.5)
     os.killpg(proc.pid, signal.SIGKILL) if _group_alive(proc.pid) else None
     done_before = len(read_rows(out / RESULTS_FILE))
