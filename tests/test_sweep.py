@@ -194,6 +194,8 @@ def test_kill_and_resume_equals_an_uninterrupted_sweep(tmp_path, backend, sig, w
         start_new_session=True,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
+        # a test run in the background of a non-interactive shell inherits SIGINT ignored
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 120
     while not read_rows(out / RESULTS_FILE) and time.monotonic() < deadline:
