@@ -207,7 +207,7 @@ class PathFollower:
             speed = min(speed, self._corner_cap(xy, radius), held)
         err = heading_error(pose, target)
         angular = float(np.clip(cfg.turn_gain * err, -cfg.max_turn_rate, cfg.max_turn_rate))
-        if self._braking and held < cfg.roll_speed and abs(angular) < cfg.align_turn_rate:
+        if held < cfg.roll_speed and abs(angular) < cfg.align_turn_rate:  # held: braking only
             angular = float(np.copysign(cfg.align_turn_rate, err))
         linear = speed * max(0.0, np.cos(err)) ** cfg.heading_exponent
         floor = cfg.roll_speed if self._braking and speed >= cfg.roll_speed else 0.0

@@ -376,9 +376,9 @@ class EpisodeRunner:
         pose = self.env.robot.pose
         if self.follower is None or self.current.status == "escape":
             return pose
-        if self.follower.deviation(pose[:2]) > self.cfg.follower.max_deviation:
-            return pose
         foot = self.follower.rest(pose[:2])[0]
+        if np.hypot(*(foot - pose[:2])) > self.cfg.follower.max_deviation:
+            return pose
         return np.array([foot[0], foot[1], pose[2]])
 
     def rolling_joins(self, path: np.ndarray, pose: np.ndarray, speed: float):
