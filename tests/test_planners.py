@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from scenesense_explore.mapping import FREE, OCCUPIED, UNKNOWN
 from scenesense_explore.planners import PLANNERS, FclCollisionChecker, OmplConfig, plan_path
 from scenesense_explore.planners.collision import BandGrid, obstacle_voxels
-from scenesense_explore.planners.frontiers import cluster_frontiers, frontier_mask
+from scenesense_explore.planners.frontiers import cluster_frontiers, frontier_mask, score_frontiers
 
 V = 0.1
 
@@ -135,3 +135,28 @@ def test_unknown_planner_name_is_rejected():
     with pytest.raises(ValueError, match="unknown planner"):
         OmplConfig(planner="Dijkstra")
     assert {"RRTConnect", "RRTstar", "InformedRRTstar", "BITstar", "PRMstar"} <= set(PLANNERS)
+
+
+def test_a_viewpoint_moves_past_its_frontier_only_into_columns_marked_beyond():
+    states = np.full((40, 20, 3), UNKNOWN, np.int8)
+    states[:15] = FREE  # known free up to x = 1.5 m, unknown past it
+    grid = grid_from(states)
+    frontiers = cluster_frontiers(grid, states, min_size=3)
+    nav = np.ones((40, 20), bool)  # everything passable (as predicted-free space is)
+    robot = np.array([0.5, 1.0])
+
+    def best(frontiers, beyond=None):
+        view = dict(sensor_range=1.0, length_scale=6.0, robot_yaw=0.0, turn_cost=0.5)
+        deeper = dict(beyond=beyond, beyond_m=(0.5, 1.0, 1.5))
+        return score_frontiers(frontiers, grid, nav, robot, **view, **deeper)[0]
+
+    edge = best(frontiers)
+    assert edge.viewpoint[0] < 1.5 and edge.face is None
+    assert np.array_equal(edge.face_point, edge.centroid)
+    past = best(cluster_frontiers(grid, states, 3), ~(states != UNKNOWN).any(axis=2))
+    assert past.viewpoint[0] > 1.5 and past.utility > edge.utility
+    assert past.face[0] > past.viewpoint[0]  # it looks on, away from the frontier
+    same = best(
+        cluster_frontiers(grid, states, 3), np.zeros((40, 20), bool)
+    )  # nothing may hold a viewpoint past the frontier
+    assert np.array_equal(same.viewpoint, edge.viewpoint) and same.utility == edge.utility

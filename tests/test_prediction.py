@@ -276,3 +276,24 @@ def test_same_seed_gives_the_same_episode_for_every_prediction_method(tmp_path, 
     a = _episode_bytes(tmp_path, "a", method, latency)
     b = _episode_bytes(tmp_path, "b", method, latency)
     assert a == b
+
+
+@pytest.mark.parametrize(("vote", "past"), [(0.0, True), (0.5, False)])
+def test_goals_lie_past_the_frontier_only_where_free_space_is_predicted_with_confidence(vote, past):
+    occ = OccupancyMap()  # a floor seen around the robot, nothing else
+    floor = [[x, y, -0.05] for x in np.arange(-1.0, 1.0, 0.1) for y in np.arange(-0.5, 0.6, 0.1)]
+    occ.integrate_points(np.array([0.0, 0.0, 0.5]), np.array(floor))
+    layer = PredictedLayer()
+    key = occ.crop_first_key(np.zeros(2), WINDOW_SHAPE)
+    layer.fuse(np.full(WINDOW_SHAPE, vote, np.float32), key, occ)
+    seed_ompl(0)
+    plan = make_method("oracle", settings={"beyond_m": [0.5, 1.0, 1.5]}).plan(
+        occ, np.zeros(3), layer
+    )
+    goal_key = np.floor(np.array([*plan.goal, 0.5]) / occ.voxel_size).astype(int)
+    in_unknown = occ.crop_keys(goal_key, (1, 1, 1)).item() == UNKNOWN
+    assert plan.status == "ok" and in_unknown == past
+    if past:  # it looks on into the predicted room, away from the frontier
+        assert np.hypot(*(plan.face - plan.goal)) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="beyond_m"):
+        make_method("oracle", settings={"beyond_m": [0.0]})

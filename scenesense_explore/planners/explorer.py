@@ -203,6 +203,11 @@ class FrontierExplorer:
         unknown voxels and stop at observed obstacles)."""
         return None, None
 
+    def beyond_inputs(self) -> tuple[np.ndarray | None, tuple[float, ...]]:
+        """Unknown columns where a viewpoint past its frontier may stand, and how far past
+        the frontier's centre to look for one (none here: viewpoints stay in known space)."""
+        return None, ()
+
     def plan(self, occ_map: OccupancyMap, pose: np.ndarray, prior: Any = None) -> Plan:
         """One planning cycle: frontiers, escape if inside the margin, goal choice, OMPL path,
         path check. ``prior`` (a predicted layer) is not used by this planner."""
@@ -233,10 +238,11 @@ class FrontierExplorer:
             float(pose[2]),
             cfg.turn_cost,
             *self.gain_inputs(),
+            *self.beyond_inputs(),
         )
         if cfg.goal_rule == "nearest":
             scored.sort(key=lambda f: f.cost)
-        candidates = [Candidate(f.viewpoint, f.utility, f.centroid) for f in scored]
+        candidates = [Candidate(f.viewpoint, f.utility, f.face_point) for f in scored]
         for frontier in scored[: cfg.goals_to_try]:
             plan = self._plan_to(frontier, xy, checker, candidates, overlays)
             if plan is not None:
@@ -255,7 +261,7 @@ class FrontierExplorer:
         """A plan to the frontier's viewpoint: a turn in place when the robot already stands
         there, else an OMPL path that the fcl check accepts (None if there is none)."""
         common = dict(
-            face=frontier.centroid,
+            face=frontier.face_point,
             utility=frontier.utility,
             candidates=candidates,
             overlays=overlays,

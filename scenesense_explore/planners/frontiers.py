@@ -32,6 +32,11 @@ class Frontier:
     gain: float = 0.0  # m³ of unknown space visible from the viewpoint
     cost: float = np.inf  # metres of grid path from the robot
     utility: float = 0.0
+    face: np.ndarray | None = None  # (2,) what to look at from the viewpoint (None: centroid)
+
+    @property
+    def face_point(self) -> np.ndarray:
+        return self.centroid if self.face is None else self.face
 
     @property
     def size(self) -> int:
@@ -140,6 +145,37 @@ def _visible_unknown(unknown_count, blocked, ci, cj, max_cells, n_rays):  # prag
     return total
 
 
+_BEYOND_DIRECTIONS = 8  # headings around a frontier's centroid tried for deeper viewpoints
+_FACE_AHEAD_M = 1.0  # a viewpoint past its frontier looks this far on, away from it
+
+
+@dataclass(frozen=True)
+class _Scorer:
+    """What one viewpoint is worth: gain, path cost and utility, from shared grids."""
+
+    grid: BandGrid
+    dist: np.ndarray
+    unknown_count: np.ndarray
+    blocked: np.ndarray
+    max_cells: int
+    robot_xy: np.ndarray
+    robot_yaw: float | None
+    turn_cost: float
+    length_scale: float
+
+    def __call__(self, f: Frontier, i: int, j: int) -> None:
+        """Put the viewpoint at column (i, j) and score it in place."""
+        xy = self.grid.column_center(np.array([i, j]))
+        seen = _visible_unknown(self.unknown_count, self.blocked, i, j, self.max_cells, 48)
+        turn = 0.0
+        if self.robot_yaw is not None and self.turn_cost > 0:
+            bearing = np.arctan2(xy[1] - self.robot_xy[1], xy[0] - self.robot_xy[0])
+            turn = self.turn_cost * abs((bearing - self.robot_yaw + np.pi) % (2 * np.pi) - np.pi)
+        f.viewpoint, f.cost = xy, float(self.dist[i, j])
+        f.gain = float(seen) * self.grid.voxel_size**3
+        f.utility = f.gain * float(np.exp(-(f.cost + turn) / self.length_scale))
+
+
 def score_frontiers(
     frontiers: list[Frontier],
     grid: BandGrid,
@@ -152,14 +188,22 @@ def score_frontiers(
     turn_cost: float = 0.0,
     gain_voxels: np.ndarray | None = None,
     view_blocked: np.ndarray | None = None,
+    beyond: np.ndarray | None = None,
+    beyond_m: tuple[float, ...] = (),
 ) -> list[Frontier]:
     """Fill viewpoint, gain, cost and utility = gain * exp(-(cost + turn) / length_scale) in
     place, where turn is ``turn_cost`` metres per radian the robot must turn from
     ``robot_yaw`` to face the viewpoint (a goal behind costs the time to turn round).
     ``is_free(x, y)`` (the planner's collision check) vets viewpoints. ``gain_voxels`` (nx,
     ny) replaces the count of unknown voxels per column that a view gains, and
-    ``view_blocked`` the columns where views stop (observed obstacles). Returns the frontiers
-    with a reachable viewpoint, best utility first."""
+    ``view_blocked`` the columns where views stop (observed obstacles).
+
+    ``beyond`` (nx, ny) marks unknown columns that may hold a viewpoint past the frontier
+    (space predicted free with confidence): at each distance of ``beyond_m`` from the
+    centroid, in 8 headings, such a reachable column competes with the viewpoint at the
+    frontier's edge, and if it is worth more the frontier's viewpoint moves there, looking
+    on away from the frontier. Returns the frontiers with a reachable viewpoint, best
+    utility first."""
     v = grid.voxel_size
     dist = path_lengths(nav, grid.column_index(robot_xy), v)
     reach = np.isfinite(dist)
@@ -168,9 +212,19 @@ def score_frontiers(
         return []
     if gain_voxels is None:
         gain_voxels = (grid.states == UNKNOWN).sum(axis=2)
-    unknown_count = np.asarray(gain_voxels, dtype=np.float64)
     blocked = (grid.states == OCCUPIED).any(axis=2) if view_blocked is None else view_blocked
-    max_cells = int(sensor_range / v)
+    score = _Scorer(
+        grid,
+        dist,
+        np.asarray(gain_voxels, dtype=np.float64),
+        blocked,
+        int(sensor_range / v),
+        np.asarray(robot_xy, float),
+        robot_yaw,
+        turn_cost,
+        length_scale,
+    )
+    deeper = reach & beyond if beyond is not None and len(beyond_m) else None
     scored = []
     for f in frontiers:
         c = grid.column_index(f.centroid)
@@ -178,15 +232,37 @@ def score_frontiers(
         for i, j in cells[order]:
             xy = grid.column_center(np.array([i, j]))
             if is_free is None or is_free(xy[0], xy[1]):
-                f.viewpoint, f.cost = xy, float(dist[i, j])
-                seen = _visible_unknown(unknown_count, blocked, int(i), int(j), max_cells, 48)
-                f.gain = float(seen) * v**3
-                turn = 0.0
-                if robot_yaw is not None and turn_cost > 0:
-                    bearing = np.arctan2(xy[1] - robot_xy[1], xy[0] - robot_xy[0])
-                    turn = turn_cost * abs((bearing - robot_yaw + np.pi) % (2 * np.pi) - np.pi)
-                f.utility = f.gain * float(np.exp(-(f.cost + turn) / length_scale))
+                score(f, int(i), int(j))
+                if deeper is not None:
+                    _move_beyond(f, deeper, beyond_m, score, is_free)
                 scored.append(f)
                 break
     scored.sort(key=lambda f: -f.utility)
     return scored
+
+
+def _move_beyond(
+    f: Frontier, deeper: np.ndarray, distances: tuple[float, ...], score: _Scorer, is_free
+) -> None:
+    """Move the frontier's viewpoint past it, to the column of ``deeper`` that is worth most,
+    if one is worth more than the viewpoint at its edge."""
+    grid = score.grid
+    best = (f.utility, f.viewpoint, f.cost, f.gain)
+    trial = Frontier(f.cells, f.centroid, f.key_lo)
+    angles = 2 * np.pi * np.arange(_BEYOND_DIRECTIONS) / _BEYOND_DIRECTIONS
+    for distance in distances:
+        for angle in angles:
+            xy = f.centroid + distance * np.array([np.cos(angle), np.sin(angle)])
+            i, j = (int(k) for k in grid.column_index(xy))
+            if not (0 <= i < deeper.shape[0] and 0 <= j < deeper.shape[1]) or not deeper[i, j]:
+                continue
+            if is_free is not None and not is_free(*grid.column_center(np.array([i, j]))):
+                continue
+            score(trial, i, j)
+            if trial.utility > best[0]:
+                best = (trial.utility, trial.viewpoint, trial.cost, trial.gain)
+    if best[1] is f.viewpoint:
+        return
+    f.utility, f.viewpoint, f.cost, f.gain = best
+    away = f.viewpoint - f.centroid
+    f.face = f.viewpoint + _FACE_AHEAD_M * away / max(float(np.hypot(*away)), 1e-9)

@@ -11,6 +11,11 @@ base ``policy``. The frontier gain counts the unknown volume predicted free (eac
 weighted by the share of samples that call it free), and views stop at predicted walls as
 at observed ones.
 
+With ``beyond_m``, a frontier's viewpoint may lie past it, in unknown space predicted free
+(every voxel of the body band predicted, none with a vote above ``beyond_vote``): the robot
+then drives through the frontier into the room it predicts instead of stopping at its edge,
+and looks on, away from the frontier, when it gets there.
+
 With no layer (``prior=None``) or an empty one it plans exactly as the frontier explorer
 with the same OMPL planner and budget: the baseline that isolates the prediction's effect.
 """
@@ -40,6 +45,8 @@ class PredictiveConfig(ExplorerConfig):
     soft_weight: float = 2.0
     hard_vote: float = 0.75
     predicted_gain: bool = True
+    beyond_m: tuple[float, ...] = ()  # distances past a frontier's centre tried for viewpoints
+    beyond_vote: float = 0.25  # a viewpoint past a frontier: no band voxel voted above this
     ompl: OmplConfig = field(default_factory=lambda: SOFT_PLANNER)
 
     def __post_init__(self) -> None:
@@ -50,6 +57,11 @@ class PredictiveConfig(ExplorerConfig):
             raise ValueError("hard_vote must be in (0, 1]")
         if self.soft_weight > 0 and self.ompl.planner == "RRTConnect":
             raise ValueError("soft costs need an optimising OMPL planner (BITstar, RRTstar)")
+        object.__setattr__(self, "beyond_m", tuple(float(d) for d in self.beyond_m))
+        if any(d <= 0 for d in self.beyond_m):
+            raise ValueError("beyond_m distances must be > 0 metres")
+        if not 0.0 <= self.beyond_vote < self.hard_vote:
+            raise ValueError("beyond_vote must be in [0, hard_vote)")
 
 
 class PredictiveExplorer(FrontierExplorer):
@@ -114,3 +126,14 @@ class PredictiveExplorer(FrontierExplorer):
         body = pred[:, :, : self.band.shape[2]]
         walls = (np.nan_to_num(body, nan=0.0) >= 0.5).any(axis=2)
         return gain, (self.grid.states == OCCUPIED).any(axis=2) | walls
+
+    def beyond_inputs(self) -> tuple[np.ndarray | None, tuple[float, ...]]:
+        pred = self._pred
+        if pred is None or not self.config.beyond_m:
+            return None, ()
+        body = pred[:, :, : self.band.shape[2]]
+        unknown = (self.band == UNKNOWN).all(axis=2)
+        confident = np.isfinite(body).all(axis=2) & (
+            np.nan_to_num(body).max(axis=2) <= self.config.beyond_vote
+        )
+        return unknown & confident, self.config.beyond_m
