@@ -8,7 +8,9 @@ from hypothesis import strategies as st
 from scenesense_explore.mapping import FREE, OCCUPIED, UNKNOWN
 from scenesense_explore.planners import PLANNERS, FclCollisionChecker, OmplConfig, plan_path
 from scenesense_explore.planners.collision import BandGrid, obstacle_voxels
+from scenesense_explore.planners.explorer import ExplorerConfig
 from scenesense_explore.planners.frontiers import cluster_frontiers, frontier_mask, score_frontiers
+from scenesense_explore.planners.tour import open_tour, tour_first
 
 V = 0.1
 
@@ -160,3 +162,51 @@ def test_a_viewpoint_moves_past_its_frontier_only_into_columns_marked_beyond():
         cluster_frontiers(grid, states, 3), np.zeros((40, 20), bool)
     )  # nothing may hold a viewpoint past the frontier
     assert np.array_equal(same.viewpoint, edge.viewpoint) and same.utility == edge.utility
+
+
+def _tour_cost(order, first_leg, between):
+    return first_leg[order[0]] + sum(between[a, b] for a, b in itertools.pairwise(order))
+
+
+@given(st.integers(1, 6), st.integers(0, 10_000))
+def test_the_tour_is_the_shortest_open_tour(n, seed):
+    rng = np.random.default_rng(seed)
+    first_leg = rng.uniform(0.0, 10.0, n)
+    between = rng.uniform(0.0, 10.0, (n, n))  # asymmetric, as turning makes real costs
+    order = open_tour(first_leg, between)
+    assert sorted(order) == list(range(n))
+    best = min(_tour_cost(p, first_leg, between) for p in itertools.permutations(range(n)))
+    assert _tour_cost(order, first_leg, between) == pytest.approx(best)
+
+
+def test_the_tour_finishes_what_is_near_before_leaving_it():
+    stops = np.array([4.0, -1.0, 1.0, 2.0])  # on a line; the robot stands at 0
+    order = open_tour(np.abs(stops), np.abs(stops[:, None] - stops[None]))
+    assert order == [1, 2, 3, 0]  # the pocket behind first, then on to the far end
+    with pytest.raises(ValueError, match="at most"):
+        open_tour(np.zeros(11), np.zeros((11, 11)))
+    with pytest.raises(ValueError, match="must be"):
+        open_tour(np.zeros(3), np.zeros((3, 2)))
+    unreachable = np.abs(stops[:, None] - stops[None])
+    unreachable[:, 0] = np.inf  # nothing leads on to stop 0 (but the robot reaches it)
+    assert open_tour(np.abs(stops), unreachable)[0] == 0
+
+
+def test_the_tour_goal_rule_moves_the_tours_first_stop_to_the_front():
+    states = np.full((60, 12, 3), UNKNOWN, np.int8)
+    states[5:55, 3:9] = FREE  # a corridor along x, walled on both sides: open at its ends
+    states[5:55, (3, 8), 1] = OCCUPIED
+    grid = grid_from(states)
+    nav = np.zeros((60, 12), bool)
+    nav[5:55, 4:8] = True
+    robot = grid.column_center(np.array([12, 6]))  # near the west end, facing east
+    gain = np.where(np.arange(60)[:, None] > 50, 20.0, 3.0) * np.ones((60, 12))  # more east
+    view = dict(sensor_range=2.0, length_scale=6.0, robot_yaw=0.0, turn_cost=0.5)
+    frontiers = cluster_frontiers(grid, states, 3)
+    scored = score_frontiers(frontiers, grid, nav, robot, **view, gain_voxels=gain)
+    assert len(scored) == 2 and scored[0].viewpoint[0] > robot[0]  # utility: go east
+    toured = tour_first(scored, nav, grid, robot, 0.0, 0.5, 6)
+    assert sorted(id(f) for f in toured) == sorted(id(f) for f in scored)
+    assert toured[0].viewpoint[0] < robot[0]  # the tour: the near west end first
+    with pytest.raises(ValueError, match="tour_size"):
+        ExplorerConfig(goal_rule="tour", tour_size=1)

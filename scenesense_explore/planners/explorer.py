@@ -27,8 +27,9 @@ from scenesense_explore.planners.frontiers import (
 )
 from scenesense_explore.planners.interface import Candidate, Plan
 from scenesense_explore.planners.ompl_planner import OmplConfig, SoftCost, plan_path
+from scenesense_explore.planners.tour import MAX_TOUR, tour_first
 
-GOAL_RULES = ("utility", "nearest")
+GOAL_RULES = ("utility", "nearest", "tour")
 
 
 @dataclass(frozen=True)
@@ -38,7 +39,9 @@ class ExplorerConfig:
     Goal selection ``utility`` maximises gain * exp(-(path cost + turn cost) / ``length_scale``)
     (gain in m³ of unknown space visible from the frontier's viewpoint; turn cost
     ``turn_cost`` metres per radian from the robot's heading to the viewpoint's bearing);
-    ``nearest`` takes the frontier with the shortest grid path.
+    ``nearest`` takes the frontier with the shortest grid path; ``tour`` takes the first stop
+    of the shortest tour from the robot through the ``tour_size`` frontiers of best utility
+    (as FUEL orders its frontiers: finish what is near before leaving it).
     """
 
     policy: str = "conservative"
@@ -54,6 +57,7 @@ class ExplorerConfig:
     min_frontier_cells: int = 5
     goals_to_try: int = 4
     look_radius: float = 0.3  # a goal this close is looked at by turning in place
+    tour_size: int = 6  # frontiers the ``tour`` goal rule orders
     ompl: OmplConfig = field(default_factory=OmplConfig)
 
     def __post_init__(self) -> None:
@@ -61,6 +65,8 @@ class ExplorerConfig:
             raise ValueError(f"policy must be one of {POLICIES}, got {self.policy!r}")
         if self.goal_rule not in GOAL_RULES:
             raise ValueError(f"goal_rule must be one of {GOAL_RULES}, got {self.goal_rule!r}")
+        if not 2 <= self.tour_size <= MAX_TOUR:
+            raise ValueError(f"tour_size must be in [2, {MAX_TOUR}], got {self.tour_size}")
 
     @property
     def check_radius(self) -> float:
@@ -227,10 +233,11 @@ class FrontierExplorer:
             if escape is None:
                 return self._done(Plan("start_in_collision", overlays=overlays), t0)
             return self._done(Plan("escape", np.stack([xy, escape]), overlays=overlays), t0)
+        nav = self.nav_grid()
         scored = score_frontiers(
             frontiers,
             self.grid,
-            self.nav_grid(),
+            nav,
             xy,
             cfg.sensor_range,
             cfg.length_scale,
@@ -242,6 +249,10 @@ class FrontierExplorer:
         )
         if cfg.goal_rule == "nearest":
             scored.sort(key=lambda f: f.cost)
+        elif cfg.goal_rule == "tour":
+            scored = tour_first(
+                scored, nav, self.grid, xy, float(pose[2]), cfg.turn_cost, cfg.tour_size
+            )
         candidates = [Candidate(f.viewpoint, f.utility, f.face_point) for f in scored]
         for frontier in scored[: cfg.goals_to_try]:
             plan = self._plan_to(frontier, xy, checker, candidates, overlays)
