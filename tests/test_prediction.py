@@ -1,6 +1,7 @@
 """The predicted layer, its sources and worker, the soft objective, and the prediction-aware
 planner."""
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -297,3 +298,36 @@ def test_goals_lie_past_the_frontier_only_where_free_space_is_predicted_with_con
         assert np.hypot(*(plan.face - plan.goal)) == pytest.approx(1.0)
     with pytest.raises(ValueError, match="beyond_m"):
         make_method("oracle", settings={"beyond_m": [0.0]})
+
+
+def _runner_following_a_path_behind(house0):
+    """A heuristic-method runner, just reset, following a path 0.7 m ahead (space the first
+    scan saw), back, and 2 m behind the robot (space it has not seen) over a window its
+    layer predicts free."""
+    cfg = EpisodeConfig(method="heuristic", latency=LatencyModel("zero"), time_limit_s=5.0)
+    runner = EpisodeRunner(house0, cfg, make_method("heuristic"))
+    occ, pose = runner.env.map, runner.env.robot.pose
+    ahead = np.array([np.cos(pose[2]), np.sin(pose[2])])
+    key = occ.crop_first_key(pose[:2] - ahead, WINDOW_SHAPE)
+    runner.layer.fuse(np.zeros(WINDOW_SHAPE, np.float32), key, occ)
+    path = pose[:2] + np.outer([0.0, 0.7, 0.0, -2.0], ahead)
+    plan = runner.planner.plan(occ, pose, runner.layer)  # the planner takes in the layer
+    runner.follow(dataclasses.replace(plan, status="ok", path=path, goal=path[-1]))
+    assert runner.path_still_valid() and len(runner.relied_on) > 0
+    return runner, pose[:2], ahead
+
+
+@pytest.mark.parametrize(("where", "wrong"), [(-1.5, 1), (0.95, 0)])
+def test_a_replan_counts_as_a_wrong_prediction_only_where_the_path_relied_on_one(
+    house0, where, wrong
+):
+    runner, start, ahead = _runner_following_a_path_behind(house0)
+    post = start + where * ahead  # the map sees a post: behind, where the layer said free
+    if wrong:
+        assert np.hypot(*(runner.relied_on - post).T).min() < 0.1
+    else:  # or ahead, in space the first scan saw free, far from where the path relied
+        assert np.hypot(*(runner.relied_on - post).T).min() > 0.6
+    points = np.array([[post[0], post[1], z] for z in (0.3, 0.5, 0.7)])
+    runner.env.map.integrate_points(np.array([*(post + [0.0, 0.5]), 0.5]), points)
+    assert not runner.path_still_valid()
+    assert runner.wrong_prediction_replans == wrong

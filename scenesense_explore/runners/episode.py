@@ -31,7 +31,7 @@ import numpy as np
 from scenesense_explore.env import SceneSenseExploreEnv
 from scenesense_explore.env.robot import RobotConfig, collision_boxes
 from scenesense_explore.houses import House
-from scenesense_explore.mapping import Costmap2D, MapConfig, PredictedLayer
+from scenesense_explore.mapping import UNKNOWN, Costmap2D, MapConfig, PredictedLayer
 from scenesense_explore.metrics import EpisodeRecorder
 from scenesense_explore.planners import (
     METHODS,
@@ -234,7 +234,8 @@ class EpisodeRunner:
         self.layer: PredictedLayer | None = None
         self.worker: PredictionWorker | None = None
         self.candidate_faces: list[np.ndarray] = []  # where the last plan's best goals look
-        self.through_prediction = False  # the path followed crossed predicted space
+        # points of the followed path over columns the predicted layer held when it was adopted
+        self.relied_on: np.ndarray = np.zeros((0, 2))
         self.wrong_prediction_replans = 0
         self._costmap: tuple[int, Costmap2D] | None = None  # (layer version, band costmap)
         prediction = config.prediction_config()
@@ -323,7 +324,7 @@ class EpisodeRunner:
         self.current, self.looking = plan, None
         self.next_plan = self._next_record = None
         self.follower = PathFollower(plan.path, follower)
-        self.through_prediction = self.crosses_prediction(plan.path)
+        self.relied_on = self.predicted_points(plan.path)
         self.env.overlays.update(goal=plan.goal, path=plan.path)
         self.failures = 0
 
@@ -418,27 +419,54 @@ class EpisodeRunner:
         """The planner accepts the rest of the current path, from the point of the path
         nearest the robot: the follower keeps the robot within its margin of the planned
         path, so the path itself (not the robot's small offset from it) is what must stay
-        clear. A path that ran through predicted space when it was adopted and is now
-        blocked counts as a replan caused by a wrong prediction."""
+        clear. A path blocked where it relied on the predicted layer (its first blocked point
+        within the robot's check radius of a point that lay over an unobserved, predicted
+        column when the path was adopted) counts as a replan caused by a wrong prediction."""
         pose = self.env.robot.pose
-        rest = replace(self.current, path=self.follower.rest(pose[:2]))
-        valid = self.planner.still_valid(self.env.map, pose, rest)
-        if not valid and self.through_prediction:
-            self.wrong_prediction_replans += 1
-            self.through_prediction = False
+        rest = self.follower.rest(pose[:2])
+        valid = self.planner.still_valid(self.env.map, pose, replace(self.current, path=rest))
+        if not valid and len(self.relied_on):
+            blocked = polyline_prefix(rest, self.clear_length(rest))[-1]
+            reach = self.robot.radius + self.cfg.follower.max_deviation + self.env.map.voxel_size
+            if np.hypot(*(self.relied_on - blocked).T).min() <= reach:
+                self.wrong_prediction_replans += 1
+                self.relied_on = np.zeros((0, 2))
         return valid
 
-    def crosses_prediction(self, path: np.ndarray) -> bool:
-        """Whether a path passes over a column the predicted layer holds in the robot's band
-        (space not yet observed, which the planner took from the prediction)."""
+    def clear_length(self, rest: np.ndarray) -> float:
+        """How far along ``rest`` (metres) the planner accepts it, found by bisection with the
+        planner's own check (to 1/128 of its length)."""
+        pose = self.env.robot.pose
+        lo, hi = 0.0, polyline_length(rest)
+        for _ in range(7):
+            mid = (lo + hi) / 2
+            probe = replace(self.current, path=polyline_prefix(rest, mid))
+            lo, hi = (mid, hi) if self.planner.still_valid(self.env.map, pose, probe) else (lo, mid)
+        return lo
+
+    def predicted_points(self, path: np.ndarray) -> np.ndarray:
+        """The points of a path, a voxel apart, over columns that the map has not observed in
+        the robot's band and the predicted layer holds: where the planner took the space
+        from the prediction."""
         if self.layer is None or len(self.layer) == 0 or len(path) < 2:
-            return False
+            return np.zeros((0, 2))
         v = self.layer.voxel_size
         n = max(2, int(np.ceil(polyline_length(path) / v)) + 1)
         length = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
         along = np.linspace(0.0, length[-1], n)
         xy = np.column_stack([np.interp(along, length, path[:, k]) for k in (0, 1)])
-        return bool(np.isfinite(self.band_costmap().at(xy)).any())
+        xy = xy[np.isfinite(self.band_costmap().at(xy))]
+        if not len(xy):
+            return xy
+        robot = self.robot
+        cols = np.floor(xy / v).astype(np.int64)
+        k0 = int(np.floor(robot.clearance / v))
+        k1 = int(np.ceil((robot.clearance + robot.height) / v))
+        lo = np.array([*cols.min(axis=0), k0])
+        shape = (*(cols.max(axis=0) - lo[:2] + 1), k1 - k0)
+        band = self.env.map.crop_keys(lo, tuple(int(d) for d in shape))
+        unobserved = (band == UNKNOWN).all(axis=2)
+        return xy[unobserved[cols[:, 0] - lo[0], cols[:, 1] - lo[1]]]
 
     def band_costmap(self) -> Costmap2D:
         """The predicted layer over the robot's body band, rebuilt only when it changed."""
@@ -541,18 +569,12 @@ class EpisodeRunner:
 
     def keep_clear_part(self) -> bool:
         """The current path became blocked: keep driving its clear first part while the new
-        plan is computed, when that part is longer than the robot's stopping distance (found
-        by bisection with the planner's own check); False when it is too short."""
-        pose = self.env.robot.pose
-        rest = self.follower.rest(pose[:2])
-        lo, hi = 0.0, polyline_length(rest)
-        for _ in range(7):
-            mid = (lo + hi) / 2
-            probe = replace(self.current, path=polyline_prefix(rest, mid))
-            lo, hi = (mid, hi) if self.planner.still_valid(self.env.map, pose, probe) else (lo, mid)
+        plan is computed, when that part is longer than the robot's stopping distance; False
+        when it is too short."""
+        rest = self.follower.rest(self.env.robot.pose[:2])
         cfg, speed = self.cfg.follower, self.env.robot.speed
         stop = cfg.stopping_distance(speed)
-        keep = lo - cfg.arrival_tolerance
+        keep = self.clear_length(rest) - cfg.arrival_tolerance
         if keep < stop + cfg.arrival_tolerance:
             return False
         part = polyline_prefix(rest, keep)
