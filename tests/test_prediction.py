@@ -18,6 +18,7 @@ from scenesense_explore.runners.latency import LatencyModel as Latency
 from scenesense_explore.runners.prediction import (
     WINDOW_SHAPE,
     HeuristicSource,
+    OracleMapSource,
     OracleSource,
     PredictionConfig,
     PredictionWorker,
@@ -172,8 +173,15 @@ def test_prediction_methods_use_the_predictive_planner():
         make_method("oracle", settings={"ompl": {"planner": "RRTConnect"}})
 
 
-@pytest.mark.parametrize("loop", ["stop_and_plan", "receding_horizon"])
-def test_an_oracle_episode_keeps_observed_space_out_of_the_layer(house0, loop):
+@pytest.mark.parametrize(
+    ("method", "loop"),
+    [
+        ("oracle", "stop_and_plan"),
+        ("oracle", "receding_horizon"),
+        ("oracle-map", "receding_horizon"),
+    ],
+)
+def test_an_oracle_episode_keeps_observed_space_out_of_the_layer(house0, method, loop):
     checked = []
 
     def check(env):
@@ -184,16 +192,32 @@ def test_an_oracle_episode_keeps_observed_space_out_of_the_layer(house0, loop):
             checked.append(int((held & observed).sum()))
 
     cfg = EpisodeConfig(
-        method="oracle",
+        method=method,
         loop=LoopConfig(kind=loop),
         latency=LatencyModel("fixed", 0.05),
         time_limit_s=25.0,
     )
-    runner = EpisodeRunner(house0, cfg, make_method("oracle"), on_step=check)
+    runner = EpisodeRunner(house0, cfg, make_method(method), on_step=check)
     m = runner.run().metrics
     assert checked and max(checked) == 0
     assert m["predictions"] > 0 and m["predicted_voxels_final"] > 0
-    assert m["prediction"]["source"] == "oracle" and m["collisions"] == 0
+    assert m["prediction"]["source"] == method and m["collisions"] == 0
+
+
+def test_the_whole_house_oracle_fills_the_layer_once_with_the_truth(house0):
+    occ = wall_map()
+    source = OracleMapSource(house0.ground_truth)
+    first = source.predict_windows(occ, np.zeros((1, 2)), seed=0)
+    assert first.vote.shape == (1, *house0.ground_truth.shape)
+    layer = PredictedLayer()
+    layer.fuse(first.vote[0], first.first_key[0], occ)
+    gt = house0.ground_truth
+    inside = gt.centers(0)[5], gt.centers(1)[7], gt.centers(2)[3]
+    key = occ.keys_of(np.array(inside))
+    expected = float(gt.crop_keys(key, (1, 1, 1)).item())
+    assert layer.window(key, (1, 1, 1)).item() == expected
+    again = source.predict_windows(occ, np.zeros((1, 2)), seed=1)
+    assert again.vote.shape[0] == 0 and again.first_key.shape == (0, 3)
 
 
 @pytest.mark.parametrize("source", ["scenesense", "heuristic"])
@@ -268,6 +292,7 @@ def _episode_bytes(tmp_path, name, method, latency):
     ("method", "latency"),
     [
         ("oracle", "fixed"),
+        ("oracle-map", "zero"),
         ("heuristic", "zero"),
         pytest.param("scenesense", "fixed", marks=pytest.mark.slow),
         pytest.param("scenesense-vote", "zero", marks=pytest.mark.slow),

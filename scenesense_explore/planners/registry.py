@@ -69,6 +69,12 @@ METHODS: dict[str, Method] = {
         "control: the ground truth as the prediction (same windows and cadence)",
         {"source": "oracle"},
     ),
+    "oracle-map": Method(
+        "predictive",
+        {"policy": "conservative"},
+        "control: the whole house's ground truth as the prediction, from the start",
+        {"source": "oracle-map"},
+    ),
     "heuristic": Method(
         "predictive",
         {"policy": "conservative"},

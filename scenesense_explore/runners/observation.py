@@ -21,6 +21,7 @@ from scenesense_explore.env import SceneSenseExploreEnv
 from scenesense_explore.mapping import OCCUPIED, UNKNOWN, PredictedLayer
 from scenesense_explore.runners.latency import LatencyModel
 from scenesense_explore.runners.prediction import (
+    GROUND_TRUTH_SOURCES,
     WINDOW_SHAPE,
     PredictionConfig,
     PredictionWorker,
@@ -61,7 +62,7 @@ class PredictedLayerObservation(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
         base = self.env.unwrapped
-        if self._source is None or self.config.source == "oracle":
+        if self._source is None or self.config.source in GROUND_TRUTH_SOURCES:
             self._source = make_source(self.config, base.house.ground_truth)
         self.layer = PredictedLayer(base.map.voxel_size, self.config.newest_weight)
         worker_seed = int(base.np_random.integers(2**31 - 1))

@@ -23,7 +23,8 @@ from scenesense_explore.mapping import UNKNOWN, OccupancyMap, PredictedLayer
 from scenesense_explore.mapping.completion import heuristic
 from scenesense_explore.runners.latency import LatencyModel
 
-SOURCES = ("scenesense", "oracle", "heuristic")
+SOURCES = ("scenesense", "oracle", "oracle-map", "heuristic")
+GROUND_TRUTH_SOURCES = ("oracle", "oracle-map")  # built anew for each house
 WINDOW_SHAPE = (40, 40, 23)  # the predictor's window: 4 x 4 x 2.3 m at 0.1 m
 
 
@@ -75,7 +76,8 @@ class PredictionConfig:
 
 @dataclass
 class WindowVotes:
-    """Predicted occupancy of N windows of the map: ``vote`` (N, 40, 40, 23) in [0, 1],
+    """Predicted occupancy of N windows of the map: ``vote`` (N, nx, ny, nz) in [0, 1] (40 x
+    40 x 23 windows, but for ``oracle-map``'s one window over the whole house),
     ``agreement`` of the same shape (1: the samples agreed), ``first_key`` (N, 3)."""
 
     vote: np.ndarray
@@ -121,6 +123,26 @@ class OracleSource:
         return WindowVotes(vote, np.ones_like(vote), keys)
 
 
+class OracleMapSource:
+    """The whole house's ground truth as the prediction, all at once (the first request
+    returns it as one window; later ones return nothing): the bound on what any prediction
+    of unknown space could give this planner, windows and cadence aside."""
+
+    def __init__(self, ground_truth: GroundTruth) -> None:
+        self.ground_truth = ground_truth
+        self.sent = False
+
+    def predict_windows(self, occ_map: OccupancyMap, centers: np.ndarray, seed: int) -> WindowVotes:
+        if self.sent:
+            empty = np.zeros((0, *WINDOW_SHAPE), np.float32)
+            return WindowVotes(empty, empty, np.zeros((0, 3), np.int64))
+        self.sent = True
+        gt = self.ground_truth
+        vote = gt.occupancy.astype(np.float32)[None]
+        first_key = np.round(gt.origin / gt.voxel_size).astype(np.int64)[None]
+        return WindowVotes(vote, np.ones_like(vote), first_key)
+
+
 class HeuristicSource:
     """A trivial predictor: unknown floor-slab voxels are floor; above an observed obstacle
     voxel the column stays occupied (walls continue upward); a straight run of at least
@@ -143,6 +165,8 @@ class HeuristicSource:
 def make_source(config: PredictionConfig, ground_truth: GroundTruth) -> PredictionSource:
     if config.source == "oracle":
         return OracleSource(ground_truth)
+    if config.source == "oracle-map":
+        return OracleMapSource(ground_truth)
     if config.source == "heuristic":
         return HeuristicSource()
     return DiffusionSource(config.k, config.steps, config.checkpoint)
