@@ -41,7 +41,9 @@ class ExplorerConfig:
     ``turn_cost`` metres per radian from the robot's heading to the viewpoint's bearing);
     ``nearest`` takes the frontier with the shortest grid path; ``tour`` takes the first stop
     of the shortest tour from the robot through the ``tour_size`` frontiers of best utility
-    (as FUEL orders its frontiers: finish what is near before leaving it).
+    (as FUEL orders its frontiers: finish what is near before leaving it). On validation
+    houses the tour was slower for every method (``experiments/results/tour_validation/``),
+    so ``utility`` is the default.
     """
 
     policy: str = "conservative"

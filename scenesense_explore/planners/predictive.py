@@ -14,7 +14,8 @@ at observed ones.
 With ``beyond_m``, a frontier's viewpoint may lie past it, in unknown space predicted free
 (every voxel of the body band predicted, none with a vote above ``beyond_vote``): the robot
 then drives through the frontier into the room it predicts instead of stopping at its edge,
-and looks on, away from the frontier, when it gets there.
+and looks on, away from the frontier, when it gets there. On validation houses this made even
+the oracle slower (``experiments/results/beyond_validation/``), so it is off by default.
 
 With no layer (``prior=None``) or an empty one it plans exactly as the frontier explorer
 with the same OMPL planner and budget: the baseline that isolates the prediction's effect.
