@@ -195,12 +195,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 DEMO_METHODS = ("conservative", "optimistic", "scenesense-vote")
-DEMO_OMPL = ("--ompl-planner", "BITstar", "--iterations", "1000")  # one planner for all
+# one planner for all, replanning while moving (where prediction changes the most:
+# experiments/results/headline_rh/)
+DEMO_ARGS = ("--ompl-planner", "BITstar", "--iterations", "1000", "--loop", "receding_horizon")
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job: explore the default test house with both baselines and with SceneSense
-    predictions (the same OMPL planner for all), print a table and draw the house explored
+    predictions (the same OMPL planner and loop for all), print a table and draw the house explored
     without and with prediction side by side."""
     from scenesense_explore.houses import seeds_for
     from scenesense_explore.houses.render import save_house_picture
@@ -213,7 +215,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     for method in DEMO_METHODS:
         ns = build_parser().parse_args(
             ["explore", "--house", str(house), "--method", method, "--out", str(out / method)]
-            + list(DEMO_OMPL)
+            + list(DEMO_ARGS)
         )
         result = run_episode(house, _episode_config(ns), progress=True)
         write_episode(result, out / method)
