@@ -58,21 +58,28 @@ def latency_curve(folder: Path) -> list[dict]:
     return points
 
 
-def samples_curve(folder: Path, k4: list[dict]) -> list[dict]:
+def samples_curve(folder: Path, latency_folder: Path) -> list[dict]:
+    """K = 1, 2, 8 from the samples sweep, K = 4 from the latency sweep at the same latency,
+    on the samples sweep's houses and seeds only (so every K has the same pairs)."""
     config, rows = load_results(folder)
     if len(config.latencies) != 1:
         raise SystemExit(f"{folder}: a samples sweep has one latency model")
     (model,) = config.latencies
-    points = [dict(p) for p in k4 if p["prediction_s"] == model.prediction_s]
+    episodes = {(house, seed) for house in config.houses for seed in config.seeds}
+    _, k4_rows = load_results(latency_folder)
+    k4_rows = [r for r in k4_rows if (r["job"]["house"], r["job"]["seed"]) in episodes]
+    points = []
+    for figure in FIGURES:
+        point = paired(k4_rows, "scenesense-vote", model.name, figure, config.time_limit_s)
+        points.append({"prediction_s": model.prediction_s, "k": 4, "figure": figure, **point})
     for method in config.methods:
         match = re.fullmatch(r"scenesense-k(\d+)", method.name)
         if match is None:
             continue
         for figure in FIGURES:
             point = paired(rows, method.name, model.name, figure, config.time_limit_s)
-            points.append(
-                {"prediction_s": model.prediction_s, "k": int(match[1]), "figure": figure, **point}
-            )
+            k = int(match[1])
+            points.append({"prediction_s": model.prediction_s, "k": k, "figure": figure, **point})
     return sorted(points, key=lambda p: (p["figure"], p["k"]))
 
 
@@ -115,7 +122,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
     latency = latency_curve(args.latency)
-    samples = samples_curve(args.samples, latency)
+    samples = samples_curve(args.samples, args.latency)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "curves.json").write_text(
         json.dumps({"latency": latency, "samples": samples}, indent=2)
