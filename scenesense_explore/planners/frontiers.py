@@ -145,6 +145,12 @@ def _visible_unknown(unknown_count, blocked, ci, cj, max_cells, n_rays):  # prag
     return total
 
 
+def turn_to(robot_xy: np.ndarray, robot_yaw: float, xy: np.ndarray) -> float:
+    """Radians the robot must turn from its heading to face ``xy``."""
+    bearing = np.arctan2(xy[1] - robot_xy[1], xy[0] - robot_xy[0])
+    return float(abs((bearing - robot_yaw + np.pi) % (2 * np.pi) - np.pi))
+
+
 _BEYOND_DIRECTIONS = 8  # headings around a frontier's centroid tried for deeper viewpoints
 _FACE_AHEAD_M = 1.0  # a viewpoint past its frontier looks this far on, away from it
 
@@ -169,8 +175,7 @@ class _Scorer:
         seen = _visible_unknown(self.unknown_count, self.blocked, i, j, self.max_cells, 48)
         turn = 0.0
         if self.robot_yaw is not None and self.turn_cost > 0:
-            bearing = np.arctan2(xy[1] - self.robot_xy[1], xy[0] - self.robot_xy[0])
-            turn = self.turn_cost * abs((bearing - self.robot_yaw + np.pi) % (2 * np.pi) - np.pi)
+            turn = self.turn_cost * turn_to(self.robot_xy, self.robot_yaw, xy)
         f.viewpoint, f.cost = xy, float(self.dist[i, j])
         f.gain = float(seen) * self.grid.voxel_size**3
         f.utility = f.gain * float(np.exp(-(f.cost + turn) / self.length_scale))

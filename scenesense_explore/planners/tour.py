@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenesense_explore.planners.frontiers import Frontier, path_lengths
+from scenesense_explore.planners.frontiers import Frontier, path_lengths, turn_to
 
 MAX_TOUR = 10  # Held-Karp holds 2^n x n costs: ten frontiers are 10,240
 
@@ -70,11 +70,9 @@ def tour_first(
     if len(head) < 2:
         return frontiers
     cells = [grid.column_index(f.viewpoint) for f in head]
-    first_leg = np.empty(len(head))
-    for i, f in enumerate(head):
-        bearing = np.arctan2(*(f.viewpoint - robot_xy)[::-1])
-        turn = abs((bearing - robot_yaw + np.pi) % (2 * np.pi) - np.pi)
-        first_leg[i] = f.cost + turn_cost * turn
+    first_leg = np.array(
+        [f.cost + turn_cost * turn_to(robot_xy, robot_yaw, f.viewpoint) for f in head]
+    )
     between = np.array(
         [
             [lengths[c[0], c[1]] for c in cells]
