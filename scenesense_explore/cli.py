@@ -263,6 +263,8 @@ def cmd_datagen(args: argparse.Namespace) -> int:
     cfg = DatagenConfig(
         split=args.split,
         houses=args.houses,
+        first_seed=args.first_seed,
+        policies=tuple(args.policies),
         episode_time_s=args.episode_time,
         record_every_s=args.record_every,
         seed=args.seed,
@@ -295,6 +297,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         resume=not args.no_resume,
         checkpoint_every=args.checkpoint_every,
         conditioning=args.conditioning,
+        known_weight=args.known_weight,
         metadata={"command": "scenesense-explore " + shlex.join(sys.argv[1:])},
     )
     print(result)
@@ -405,13 +408,14 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
-CLI_PRESETS = ("lean", "paper")
+CLI_PRESETS = ("lean", "lean-map", "paper")
 
 
 def build_parser() -> argparse.ArgumentParser:
     from scenesense_explore.houses import GENERATORS, MESH_FORMATS, PLAN_FORMATS, SPLITS
     from scenesense_explore.planners import GOAL_RULES, PLANNERS, method_names, planner_names
     from scenesense_explore.runners import LATENCY_KINDS, LOOPS
+    from scenesense_explore.runners.datagen import DATAGEN_POLICIES, DatagenConfig
     from scenesense_explore.runners.sweep import BACKENDS
 
     parser = argparse.ArgumentParser(
@@ -519,6 +523,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", choices=SPLITS, default="train")
     p.add_argument("--houses", type=int, default=24, help="number of houses of the split")
     p.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        help="the split's houses from this seed on (runs over disjoint seeds may share --out)",
+    )
+    p.add_argument(
+        "--policies",
+        nargs="+",
+        choices=tuple(DATAGEN_POLICIES),
+        default=list(DatagenConfig.policies),
+        help="planners and loops that drive the houses, taking turns",
+    )
+    p.add_argument(
         "--no-points",
         action="store_true",
         help="leave the RGB-D point clouds out (unconditional models need none)",
@@ -527,7 +544,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--generator",
         choices=tuple(GENERATORS),
         default="default",
-        help="procedural generator setting (wide-thin-bare: the generalisation set's)",
+        help="procedural generator setting (varied: the predictor's training houses; "
+        "wide-thin-bare: its generalisation set)",
     )
     p.add_argument(
         "--house",
@@ -561,6 +579,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default=None, help="cpu or cuda (default: cuda if available)")
     p.add_argument("--checkpoint-every", type=int, default=500)
+    p.add_argument(
+        "--known-weight",
+        type=float,
+        default=1.0,
+        help="loss weight of the voxels the recorded map observed (unknown ones weigh 1)",
+    )
     p.add_argument("--no-resume", action="store_true", help="start over, deleting checkpoints")
     p.set_defaults(func=cmd_train)
 

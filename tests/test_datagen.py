@@ -54,3 +54,47 @@ def test_datagen_other_generator_settings_and_house_files(tmp_path):
     out = generate(files, tmp_path / "plans", progress=False)
     assert [p.name for p in out] == ["room.npz"]
     assert json.loads((tmp_path / "plans" / "index.json").read_text())["config"]["house_files"]
+
+
+def test_datagen_policies_take_turns_and_runs_share_a_folder(tmp_path):
+    import pytest
+
+    with pytest.raises(ValueError, match="policies"):
+        DatagenConfig(policies=("teleport",))
+    with pytest.raises(ValueError, match="policies"):
+        DatagenConfig(policies=())
+    cfg = DatagenConfig(
+        split="train",
+        houses=2,
+        episode_time_s=3.0,
+        points=0,
+        generator="varied",
+        policies=("optimistic", "conservative-rh"),
+    )
+    first = generate(cfg, tmp_path, progress=False)
+    assert [p.name for p in first] == ["varied_train_house00000.npz", "varied_train_house00001.npz"]
+    policies = [str(np.load(p)["policy"]) for p in first]
+    assert policies == ["optimistic", "conservative-rh"]
+    # a second run over later seeds into the same folder: the index lists both runs
+    later = DatagenConfig(**{**cfg.__dict__, "houses": 1, "first_seed": 5})
+    second = generate(later, tmp_path, progress=False)
+    assert [p.name for p in second] == ["varied_train_house00005.npz"]
+    index = json.loads((tmp_path / "index.json").read_text())
+    assert index["all_shards"] == sorted(p.name for p in first + second)
+    assert len(index["runs"]) == 2
+    # a run repeated does not add itself twice
+    generate(later, tmp_path, progress=False)
+    assert len(json.loads((tmp_path / "index.json").read_text())["runs"]) == 2
+    assert len(load_shards(tmp_path, with_maps=True)) > 0
+
+
+def test_cli_datagen_policies_and_first_seed(tmp_path):
+    from scenesense_explore.cli import main
+
+    out = tmp_path / "d"
+    args = ["datagen", "--split", "val", "--houses", "1", "--first-seed", "20", "--no-points"]
+    assert (
+        main([*args, "--episode-time", "2", "--policies", "optimistic-rh", "--out", str(out)]) == 0
+    )
+    shard = next(out.glob("*.npz"))
+    assert shard.name == "val_house00028.npz" and str(np.load(shard)["policy"]) == "optimistic-rh"

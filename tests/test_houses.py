@@ -7,6 +7,7 @@ from hypothesis import strategies as st
 
 from scenesense_explore.cli import main
 from scenesense_explore.houses import (
+    GENERATORS,
     Box,
     HouseConfig,
     HouseLoadError,
@@ -50,6 +51,37 @@ def test_houses_are_valid_and_connected(seed):
     assert ok
     i, j, _ = house.ground_truth.index_of(np.r_[house.start_pose[:2], 0.5])
     assert reach[i, j], "start pose must be in the reachable area"
+
+
+@pytest.mark.parametrize("seed", [0, 3, 9, 17, 22, 41])
+def test_varied_houses_are_valid_connected_and_keep_out_of_the_generalisation_set(seed):
+    cfg = GENERATORS["varied"]
+    house = generate_house(seed, cfg)
+    ok, _nav, reach = connectivity_report(house.ground_truth, house.rooms, cfg)
+    assert ok
+    i, j, _ = house.ground_truth.index_of(np.r_[house.start_pose[:2], 0.5])
+    assert reach[i, j]
+    bare = GENERATORS["wide-thin-bare"]  # never trained on: no overlap in widths or walls
+    assert cfg.room_width[1] < bare.room_width[0]
+    assert min(cfg.wall_thickness) > max(bare.wall_thickness)
+
+
+def test_variety_options_each_change_the_house():
+    def count(cfg, kind=None):
+        boxes = generate_house(4, cfg).boxes
+        if kind == "furniture":
+            return sum(b.kind not in ("wall", "floor", "ceiling") for b in boxes)
+        return generate_house(4, cfg).ground_truth.occupancy.sum()
+
+    base = HouseConfig()
+    assert count(HouseConfig(open_plan=1.0)) < count(base)  # wide openings: less wall
+    assert count(HouseConfig(merge_rooms=1.0)) < count(base)  # walls between rooms left out
+    assert count(HouseConfig(furniture_density=(0.0, 0.0)), "furniture") == 0
+    dense = count(HouseConfig(furniture_density=(2.0, 2.0)), "furniture")
+    assert dense > count(base, "furniture")
+    for bad in ({"open_plan": 1.5}, {"merge_rooms": -0.1}, {"furniture_density": (1.5, 1.0)}):
+        with pytest.raises(ValueError):
+            HouseConfig(**bad)
 
 
 @pytest.mark.parametrize("seed", [0, 5, 11])

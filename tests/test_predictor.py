@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +59,7 @@ TINY_COND = PredictorConfig(
         num_points=64, centroids=(16, 4), neighbours=(8, 4), mlps=((8,), (8,)), sampling="fps"
     ),
 )
+TINY_MAP = replace(TINY, name="tiny-map", map_input=True)
 SCALE = np.array([4.0, 4.0, 2.3, 1.0, 1.0, 1.0], np.float32)
 
 
@@ -80,6 +82,11 @@ def tiny_cond() -> Predictor:
     return Predictor.from_config(TINY_COND, seed=0, device="cpu")
 
 
+@pytest.fixture(scope="module")
+def tiny_map() -> Predictor:
+    return Predictor.from_config(TINY_MAP, seed=0, device="cpu")
+
+
 def random_map(seed: int, p_unknown: float = 0.6) -> np.ndarray:
     rng = np.random.default_rng(seed)
     p = [p_unknown, (1 - p_unknown) * 0.7, (1 - p_unknown) * 0.3]
@@ -100,12 +107,20 @@ def assert_honours(local_map: np.ndarray, vote: np.ndarray, samples: np.ndarray)
 @settings(
     max_examples=10, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
-@given(seed=st.integers(0, 2**16), p_unknown=st.floats(0.0, 1.0), conditional=st.booleans())
+@given(
+    seed=st.integers(0, 2**16),
+    p_unknown=st.floats(0.0, 1.0),
+    model=st.sampled_from(["plain", "points", "map"]),
+)
 def test_output_equals_observation_on_observed_voxels(
-    tiny, tiny_cond, sampler, seed, p_unknown, conditional
+    tiny, tiny_cond, tiny_map, sampler, seed, p_unknown, model
 ):
     local_map = random_map(seed, p_unknown)
-    predictor, rgbd = (tiny_cond, random_cloud(seed)) if conditional else (tiny, None)
+    predictor, rgbd = {
+        "plain": (tiny, None),
+        "points": (tiny_cond, random_cloud(seed)),
+        "map": (tiny_map, None),
+    }[model]
     out = predictor.predict(
         local_map, rgbd=rgbd, k=2, steps=2, sampler=sampler, seed=seed, guidance=3.0
     )
@@ -278,6 +293,48 @@ def test_unconditional_model_rejects_rgbd(tiny):
         tiny.predict(random_map(0), rgbd=random_cloud(0))
 
 
+def test_map_input_model_reads_the_observation(tiny_map):
+    """The observed map reaches the net: two maps that differ only in what is observed give
+    different noise estimates, and the model refuses to run without the map."""
+    x = torch.zeros(1, GRID_SHAPE[2], *GRID_SHAPE[:2])
+    t = torch.tensor([500])
+    seen = torch.from_numpy(to_model_layout(random_map(0, 0.3))[None])
+    unseen = torch.full_like(seen, -1)
+    with torch.no_grad():
+        a = tiny_map.model(x, t, observed=seen)
+        b = tiny_map.model(x, t, observed=unseen)
+    assert a.shape == x.shape and not torch.allclose(a, b)
+    with pytest.raises(ValueError, match="observed map"):
+        tiny_map.model(x, t)
+    assert TINY_MAP.in_channels == 3 * GRID_SHAPE[2] and TINY.in_channels == GRID_SHAPE[2]
+    assert PredictorConfig.from_dict(TINY_MAP.to_dict()) == TINY_MAP
+
+
+def test_training_batches_keep_map_and_truth_aligned(tmp_path):
+    """Each sample's map gets the same flip and rotation as its ground truth."""
+    from scenesense_explore.predictor.training import make_batch
+
+    _synthetic_shards(tmp_path / "data", with_points=False)
+    data = load_shards(tmp_path / "data", with_maps=True)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        batch = make_batch(data, TINY_MAP, 6, rng, torch.device("cpu"), with_maps=True)
+        assert batch.observed is not None and batch.observed.shape == batch.x0.shape
+        assert (batch.x0[batch.observed == 1] == 1).all()
+        assert (batch.x0[batch.observed == 0] == -1).all()
+        assert (batch.observed == -1).any()
+
+
+def test_map_input_checkpoint_of_the_wrong_width_is_refused(tmp_path, tiny, tiny_map):
+    good = save_checkpoint(tmp_path / "map", tiny_map.model, TINY_MAP)
+    assert Predictor.load(good).config.map_input
+    config = json.loads((good / "config.json").read_text())
+    config["config"]["map_input"] = False  # the weights no longer fit the config
+    (good / "config.json").write_text(json.dumps(config))
+    with pytest.raises(CheckpointError):
+        Predictor.load(good)
+
+
 def test_presets_validate_and_build():
     lean, paper = preset("lean"), preset("paper")
     assert not lean.conditional and lean.sampler == "dpmsolver++"
@@ -285,6 +342,8 @@ def test_presets_validate_and_build():
     assert paper.unet.block_out_channels == (128, 256, 512, 512)
     assert paper.cross_attention_dim == 128 and paper.encoder.num_tokens == 2048
     assert preset("lean", conditioning=True).conditional
+    lean_map = preset("lean-map")
+    assert lean_map.map_input and not lean.map_input and lean_map.unet == lean.unet
     assert PredictorConfig.from_dict(json.loads(json.dumps(paper.to_dict()))) == paper
     params = sum(p.numel() for p in build_model(lean).parameters())
     assert 2e6 < params < 4e6
@@ -369,6 +428,70 @@ def test_resume_continues_from_the_saved_step_exactly(tmp_path):
     # a different config cannot resume this run
     with pytest.raises(CheckpointError, match="differs"):
         train(tmp_path / "data", TINY, tmp_path / "b", **kw)
+
+
+def test_map_input_training_weights_unknown_voxels_and_resumes(tmp_path):
+    _synthetic_shards(tmp_path / "data", with_points=False)
+    kw = dict(
+        steps=6,
+        batch_size=3,
+        lr=2e-3,
+        warmup=2,
+        log_every=2,
+        checkpoint_every=3,
+        progress=False,
+        known_weight=0.1,
+    )
+    straight = train(tmp_path / "data", TINY_MAP, tmp_path / "a", **kw)
+    shutil.copytree(tmp_path / "a", tmp_path / "b")
+    shutil.rmtree(tmp_path / "b" / "checkpoints" / "step_00000006")
+    resumed = train(tmp_path / "data", TINY_MAP, tmp_path / "b", **kw)
+    assert resumed.start_step == 3 and resumed.losses == straight.losses[3:]
+    plain = train(tmp_path / "data", TINY_MAP, tmp_path / "c", **{**kw, "known_weight": 1.0})
+    assert plain.losses != straight.losses  # the weighting changes the objective
+    loaded = Predictor.load(straight.model_dir)
+    assert loaded.config.map_input and loaded.metadata["known_weight"] == 0.1
+    local_map = random_map(5)
+    out = loaded.predict(local_map, k=2, seed=0)
+    assert_honours(local_map, out.vote, out.samples)
+    with pytest.raises(ValueError, match="known_weight"):
+        train(tmp_path / "data", TINY_MAP, tmp_path / "d", **{**kw, "known_weight": 2.0})
+
+
+def test_weighted_loss_ignores_known_voxels_at_zero_weight():
+    """With weight 0 on observed voxels, the loss is the plain MSE over the unknown ones."""
+    from scenesense_explore.predictor.training import diffusion_loss
+
+    model = build_model(TINY_MAP, seed=0)
+    noise_scheduler = training_scheduler(TINY_MAP.schedule)
+    x0 = torch.from_numpy(to_model_layout(random_map(1) == 1)[None].astype(np.float32)) * 2 - 1
+    observed = torch.from_numpy(to_model_layout(random_map(2))[None])
+    weighted = diffusion_loss(
+        model, noise_scheduler, x0, torch.Generator().manual_seed(0), None, observed, 0.0
+    )
+    gen = torch.Generator().manual_seed(0)
+    noise = torch.randn(x0.shape, generator=gen)
+    t = torch.randint(0, 1000, (1,), generator=gen)
+    with torch.no_grad():
+        est = model(noise_scheduler.add_noise(x0, noise, t), t, observed=observed)
+    unknown = observed < 0
+    expected = (est - noise)[unknown].square().mean()
+    assert torch.allclose(weighted.detach(), expected, rtol=1e-5)
+
+
+def test_shards_with_no_samples_say_so(tmp_path):
+    empty = np.zeros((0, *GRID_SHAPE))
+    write_shard(tmp_path / "empty.npz", empty.astype(np.int8), empty.astype(bool))
+    with pytest.raises(ValueError, match="hold no samples"):
+        load_shards(tmp_path, with_maps=True)
+
+
+def test_loaded_running_maps_match_the_shards(tmp_path):
+    local_map, _ = _synthetic_shards(tmp_path / "data", n=6, with_points=False)
+    data = load_shards(tmp_path / "data", with_maps=True)
+    np.testing.assert_array_equal(data.local_maps(np.arange(6)), local_map)
+    with pytest.raises(ValueError, match="without its running maps"):
+        load_shards(tmp_path / "data").local_maps(np.arange(2))
 
 
 def test_bad_shards_name_the_file(tmp_path):

@@ -55,6 +55,12 @@ class HouseConfig:
     robot_radius: float = 0.25  # connectivity is guaranteed for this robot
     robot_height: float = 1.0
     furniture_tries: int = 25
+    # Variety (the defaults draw nothing, so the default houses stay as they are):
+    open_plan: float = 0.0  # chance a side room opens onto the hallway over its whole width
+    merge_rooms: float = 0.0  # chance the wall between two neighbouring side rooms is left out
+    # per house, a density d is drawn: each planned piece of furniture is tried with chance
+    # min(d, 1), and once more with chance d - 1 (denser rooms)
+    furniture_density: tuple[float, float] = (1.0, 1.0)
 
     def __post_init__(self) -> None:
         lo, hi = self.floor_area
@@ -62,12 +68,28 @@ class HouseConfig:
             raise ValueError(f"floor_area must lie within 40..200 m², got {self.floor_area}")
         if not all(0.05 <= t <= 0.3 for t in self.wall_thickness):
             raise ValueError(f"wall_thickness out of range: {self.wall_thickness}")
+        if not (0.0 <= self.open_plan <= 1.0 and 0.0 <= self.merge_rooms <= 1.0):
+            raise ValueError("open_plan and merge_rooms are chances in [0, 1]")
+        d0, d1 = self.furniture_density
+        if not 0.0 <= d0 <= d1 <= 2.0:
+            raise ValueError(
+                f"furniture_density must lie within 0..2, got {self.furniture_density}"
+            )
 
 
 # Named generator settings. ``wide-thin-bare`` (larger rooms, thin walls, no furniture) is
-# the predictor's generalisation set: it is never used for training data.
+# the predictor's generalisation set: it is never used for training data, and ``varied``
+# (the predictor's training houses) keeps out of its room widths and wall thicknesses.
 GENERATORS = {
     "default": HouseConfig(),
+    "varied": HouseConfig(
+        aspect=(1.1, 2.6),
+        hallway_width=(1.0, 2.0),
+        room_width=(2.2, 4.2),
+        open_plan=0.3,
+        merge_rooms=0.2,
+        furniture_density=(0.3, 1.8),
+    ),
     "wide-thin-bare": HouseConfig(
         room_width=(4.4, 6.0), wall_thickness=(0.05, 0.08), furniture_tries=0
     ),
@@ -173,7 +195,7 @@ class _Builder:
                 xs.append(_snap(xs[-1] + rng.uniform(*cfg.room_width), 0.1))
             xs.append(width)
             for x0, x1 in itertools.pairwise(xs):
-                if x0 > living:
+                if x0 > living and not self._chance(cfg.merge_rooms):
                     self.walls.append(_Wall(False, x0, y0, y1))
                 strip_rooms.append(((x0 + half, y0 + half, x1 - half, y1 - half), wall))
 
@@ -183,11 +205,18 @@ class _Builder:
             counts[kind] = counts.get(kind, 0) + 1
             name = kind if kind != "bedroom" else f"bedroom {counts[kind]}"
             self.rooms.append(Room(name, kind, rect))
+            if self._chance(cfg.open_plan):
+                wall.doors.append((rect[0] + 0.15, rect[2] - 0.15))
+                continue
             margin = 0.15 + cfg.door_width / 2
             lo, hi = rect[0] + margin, rect[2] - margin
             center = _snap(rng.uniform(lo, hi) if hi > lo else (rect[0] + rect[2]) / 2)
             wall.doors.append((center - cfg.door_width / 2, center + cfg.door_width / 2))
         return width, depth
+
+    def _chance(self, p: float) -> bool:
+        """True with chance ``p``; draws nothing when ``p`` is 0 (the default houses)."""
+        return p > 0.0 and bool(self.rng.random() < p)
 
     def _room_kinds(self, n: int) -> list[str]:
         if n <= 2:
@@ -255,8 +284,14 @@ class _Builder:
             "bedroom": ["bed", "nightstand", "wardrobe", "desk_set", "shelf"],
             "hallway": ["console"],
         }
+        density = self.cfg.furniture_density
+        d = 1.0 if density == (1.0, 1.0) else float(self.rng.uniform(*density))
         for room in self.rooms:
-            for item in plans[room.kind]:
+            items = plans[room.kind]
+            if d != 1.0:
+                keep = [i for i in items if self.rng.random() < d]
+                items = keep + [i for i in items if self.rng.random() < d - 1.0]
+            for item in items:
                 for _ in range(self.cfg.furniture_tries):
                     if self._try_place(item, room.rect):
                         break

@@ -17,7 +17,7 @@ CROP_EXTENT_M: tuple[float, float, float] = tuple(n * VOXEL_SIZE_M for n in GRID
 SAMPLERS: tuple[str, ...] = ("ddpm", "ddim", "dpmsolver++")
 # Steps used when a sampler other than the config's own is asked for without a step count.
 DEFAULT_STEPS: dict[str, int] = {"ddpm": 30, "ddim": 10, "dpmsolver++": 6}
-PRESETS: tuple[str, ...] = ("lean", "paper")
+PRESETS: tuple[str, ...] = ("lean", "lean-map", "paper")
 
 
 @dataclass(frozen=True)
@@ -126,6 +126,15 @@ class PredictorConfig:
     # in, so a net whose full-resolution level is barely wider than the 23 height channels need
     # not learn to copy 23 channels of noise through itself (it then predicts alpha_t * v).
     noise_skip: bool = False
+    # The observed map as input, as masked-generation U-Nets take their mask and masked image:
+    # two more groups of 23 channels (observed occupied, observed free) beside the noised grid,
+    # so the net sees what is known at every step instead of only through inpainting.
+    map_input: bool = False
+
+    @property
+    def in_channels(self) -> int:
+        """Channels the U-Net reads: the noised grid, plus the observed map's two groups."""
+        return GRID_SHAPE[2] * (3 if self.map_input else 1)
 
     @property
     def conditional(self) -> bool:
@@ -205,6 +214,7 @@ def preset(name: str, conditioning: bool | None = None) -> PredictorConfig:
     level, self-attention only at 10x10, with ``noise_skip``) sampled by 6 DPM-Solver++ steps
     (~0.22 s on 2 threads, ~0.35 s on 1). ``lean`` with ``conditioning=True`` adds a small point
     encoder and cross-attention at 10x10 only; guidance doubles its batch (~0.45 s on 2 threads).
+    ``lean-map`` is ``lean`` that also reads the observed map (``map_input``).
     """
     if name == "paper":
         config = PredictorConfig(
@@ -223,9 +233,9 @@ def preset(name: str, conditioning: bool | None = None) -> PredictorConfig:
             guidance=3.0,
         )
         default_conditioning = True
-    elif name == "lean":
+    elif name in ("lean", "lean-map"):
         config = PredictorConfig(
-            name="lean",
+            name=name,
             unet=UNetConfig(
                 block_out_channels=(32, 64, 128),
                 attention=(False, False, True),
@@ -239,6 +249,7 @@ def preset(name: str, conditioning: bool | None = None) -> PredictorConfig:
             steps=6,
             guidance=1.0,
             noise_skip=True,
+            map_input=name == "lean-map",
         )
         default_conditioning = False
     else:
@@ -246,6 +257,6 @@ def preset(name: str, conditioning: bool | None = None) -> PredictorConfig:
     if conditioning is None or conditioning == default_conditioning:
         return config.validate()
     if conditioning:
-        encoder = LEAN_ENCODER if name == "lean" else PAPER_ENCODER
+        encoder = PAPER_ENCODER if name == "paper" else LEAN_ENCODER
         return replace(config, name=f"{name}-cond", encoder=encoder, guidance=3.0).validate()
     return replace(config, name=f"{name}-uncond", encoder=None, guidance=1.0).validate()

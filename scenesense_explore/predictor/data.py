@@ -87,21 +87,38 @@ def check_shard_arrays(arrays: dict[str, np.ndarray], path: Path) -> None:
             raise ValueError(f"{path}: points must be finite floats")
 
 
+def _pack(grids: np.ndarray) -> np.ndarray:
+    return np.packbits(np.asarray(grids, bool).reshape(len(grids), _CELLS), axis=1)
+
+
+def _unpack(bits: np.ndarray) -> np.ndarray:
+    return np.unpackbits(bits, axis=1, count=_CELLS).astype(bool).reshape(len(bits), *GRID_SHAPE)
+
+
 @dataclass
 class OccupancyData:
-    """Ground-truth grids bit-packed in memory (4.6 kB a sample) and optional point clouds."""
+    """Ground-truth grids bit-packed in memory (4.6 kB a sample), optionally the running maps
+    they were recorded with (two more bit planes) and point clouds."""
 
     gt_bits: np.ndarray  # (N, 4600) uint8
     points: list[np.ndarray] | None  # per shard, float16 (n_shard, P, 6)
     point_rows: np.ndarray | None  # (N, 2): shard index, row within it
+    known_bits: np.ndarray | None = None  # (N, 4600) uint8: observed voxels
+    occupied_bits: np.ndarray | None = None  # (N, 4600) uint8: observed occupied voxels
 
     def __len__(self) -> int:
         return len(self.gt_bits)
 
     def gt(self, idx: np.ndarray) -> np.ndarray:
         """bool (len(idx), 40, 40, 23) ground truth."""
-        flat = np.unpackbits(self.gt_bits[idx], axis=1, count=_CELLS).astype(bool)
-        return flat.reshape(len(idx), *GRID_SHAPE)
+        return _unpack(self.gt_bits[idx])
+
+    def local_maps(self, idx: np.ndarray) -> np.ndarray:
+        """int8 (len(idx), 40, 40, 23) running maps: -1 unknown, 0 free, 1 occupied."""
+        if self.known_bits is None or self.occupied_bits is None:
+            raise ValueError("this data set was loaded without its running maps")
+        known, occupied = _unpack(self.known_bits[idx]), _unpack(self.occupied_bits[idx])
+        return np.where(known, occupied.astype(np.int8), np.int8(-1)).astype(np.int8)
 
     def clouds(self, idx: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
         """float32 (len(idx), n, 6) clouds, each a fresh random subset of its sample's points."""
@@ -113,13 +130,19 @@ class OccupancyData:
         return np.stack(rows)
 
 
-def load_shards(data_dir: str | Path, with_points: bool = False) -> OccupancyData:
-    """Read every shard's ground truth (and points if asked); ValueError names a bad shard."""
-    bits, clouds, rows = [], [], []
+def load_shards(
+    data_dir: str | Path, with_points: bool = False, with_maps: bool = False
+) -> OccupancyData:
+    """Read every shard's ground truth (and points, running maps if asked); ValueError names a
+    bad shard."""
+    bits, clouds, rows, known, occupied = [], [], [], [], []
     for i, path in enumerate(shard_paths(data_dir)):
         arrays = read_shard(path)
         gt = arrays["gt"]
-        bits.append(np.packbits(gt.reshape(len(gt), -1), axis=1))
+        bits.append(_pack(gt))
+        if with_maps:
+            known.append(_pack(arrays["local_map"] >= 0))
+            occupied.append(_pack(arrays["local_map"] == 1))
         if with_points:
             if "points" not in arrays:
                 raise ValueError(f"{path}: a conditional model needs 'points' in every shard")
@@ -128,9 +151,10 @@ def load_shards(data_dir: str | Path, with_points: bool = False) -> OccupancyDat
     gt_bits = np.concatenate(bits)
     if len(gt_bits) == 0:
         raise ValueError(f"the shards in {data_dir} hold no samples")
+    maps = (np.concatenate(known), np.concatenate(occupied)) if with_maps else (None, None)
     if not with_points:
-        return OccupancyData(gt_bits, None, None)
-    return OccupancyData(gt_bits, clouds, np.concatenate(rows))
+        return OccupancyData(gt_bits, None, None, *maps)
+    return OccupancyData(gt_bits, clouds, np.concatenate(rows), *maps)
 
 
 def augment(

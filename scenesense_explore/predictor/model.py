@@ -19,7 +19,7 @@ def _unet(config: PredictorConfig) -> nn.Module:
     up = tuple(f"{prefix}UpBlock2D" if a else "UpBlock2D" for a in reversed(u.attention))
     common = dict(
         sample_size=GRID_SHAPE[0],
-        in_channels=GRID_SHAPE[2],
+        in_channels=config.in_channels,
         out_channels=GRID_SHAPE[2],
         down_block_types=down,
         up_block_types=up,
@@ -72,15 +72,27 @@ class OccupancyDenoiser(nn.Module):
         return tokens
 
     def forward(
-        self, sample: torch.Tensor, timestep: torch.Tensor, tokens: torch.Tensor | None = None
+        self,
+        sample: torch.Tensor,
+        timestep: torch.Tensor,
+        tokens: torch.Tensor | None = None,
+        observed: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Noise prediction for ``sample`` at ``timestep``; conditional models need ``tokens``."""
+        """Noise prediction for ``sample`` at ``timestep``; conditional models need ``tokens``,
+        ``map_input`` models the ``observed`` map (B, 23, 40, 40): -1 unknown, 0 free, 1 occ."""
+        net_input = sample
+        if self.config.map_input:
+            if observed is None or observed.shape != sample.shape:
+                raise ValueError("this model reads the observed map: pass observed like sample")
+            occupied = (observed == 1).to(sample.dtype)
+            free = (observed == 0).to(sample.dtype)
+            net_input = torch.cat([sample, occupied, free], dim=1)
         if self.encoder is None:
-            out = self.unet(sample, timestep).sample
+            out = self.unet(net_input, timestep).sample
         else:
             if tokens is None:
                 tokens = self.null_tokens(len(sample))
-            out = self.unet(sample, timestep, encoder_hidden_states=tokens).sample
+            out = self.unet(net_input, timestep, encoder_hidden_states=tokens).sample
         if self.config.noise_skip:
             out = out + self.skip_scale[timestep].reshape(-1, 1, 1, 1) * sample
         return out

@@ -57,15 +57,19 @@ def _guided_noise(
     t: torch.Tensor,
     tokens: torch.Tensor | None,
     guidance: float,
+    observed: torch.Tensor | None,
 ) -> torch.Tensor:
     """Noise estimate. ``tokens`` as prepared by :func:`_guidance_tokens`: None (the
     unconditional estimate), the conditioning tokens (s = 1), or conditioning and null tokens
-    stacked, for eps = eps_null + s * (eps_cond - eps_null) in one batch."""
+    stacked, for eps = eps_null + s * (eps_cond - eps_null) in one batch. ``observed`` is
+    handed to ``map_input`` models (None for the others)."""
     if tokens is None:
-        return model(x, t)  # unconditional net, or a conditional one given its null token
+        # unconditional net, or a conditional one given its null token
+        return model(x, t, observed=observed)
     if guidance == 1.0:
-        return model(x, t, tokens)
-    cond, uncond = model(torch.cat([x, x]), t, tokens).chunk(2)
+        return model(x, t, tokens, observed=observed)
+    both = None if observed is None else torch.cat([observed, observed])
+    cond, uncond = model(torch.cat([x, x]), t, tokens, observed=both).chunk(2)
     return uncond + guidance * (cond - uncond)
 
 
@@ -97,7 +101,8 @@ def sample_occupancy(
     The paper's occupancy inpainting: before every denoising step, observed-occupied voxels are set
     to a forward-noised +1 and observed-free voxels to a forward-noised -1 at the current step's
     noise level; after the last step the clean observed values are written back, so observed space
-    is never changed. ``inpaint=False`` (the paper's ablation only) ignores the observation.
+    is never changed. ``map_input`` models also read the observation at every step.
+    ``inpaint=False`` (the paper's ablation only) ignores the observation.
     """
     scheduler = make_scheduler(model.config.schedule, sampler)
     device = observed.device
@@ -110,10 +115,14 @@ def sample_occupancy(
     shape, batch = observed.shape, observed.shape[0]
     x = torch.randn(shape, generator=generator, device=device) * scheduler.init_noise_sigma
     tokens = _guidance_tokens(model, tokens, guidance)
+    map_input = None
+    if model.config.map_input:  # the ablation without inpainting observes nothing
+        map_input = observed if inpaint else torch.full_like(observed, -1)
     for t in scheduler.timesteps:
         if inpaint:
             noise = torch.randn(shape, generator=generator, device=device)
             x = torch.where(known, scheduler.add_noise(clean, noise, t.expand(batch)), x)
-        eps = _guided_noise(model, scheduler.scale_model_input(x, t), t, tokens, guidance)
+        model_x = scheduler.scale_model_input(x, t)
+        eps = _guided_noise(model, model_x, t, tokens, guidance, map_input)
         x = scheduler.step(eps, t, x, generator=generator).prev_sample
     return torch.where(known, clean, x) if inpaint else x

@@ -31,7 +31,7 @@ from scenesense_explore.predictor.checkpoint import (
     read_tensors,
     save_checkpoint,
 )
-from scenesense_explore.predictor.config import PredictorConfig
+from scenesense_explore.predictor.config import GRID_SHAPE, PredictorConfig
 from scenesense_explore.predictor.config import preset as preset_config
 from scenesense_explore.predictor.data import OccupancyData, augment_batch, load_shards
 from scenesense_explore.predictor.model import OccupancyDenoiser, build_model, to_model_layout
@@ -56,14 +56,29 @@ class TrainResult:
     device: str = "cpu"
 
 
+@dataclass
+class Batch:
+    """One augmented training batch in the model's layout."""
+
+    x0: torch.Tensor  # (B, 23, 40, 40) ground truth in {-1, 1}
+    points: torch.Tensor | None  # (B, N, 6) clouds of a conditional model
+    observed: torch.Tensor | None  # (B, 23, 40, 40) int8 running maps, when the run needs them
+
+
 def diffusion_loss(
     model: OccupancyDenoiser,
     noise_scheduler: DDPMScheduler,
     x0: torch.Tensor,
     generator: torch.Generator,
     tokens: torch.Tensor | None = None,
+    observed: torch.Tensor | None = None,
+    known_weight: float = 1.0,
 ) -> torch.Tensor:
-    """MSE between true and predicted noise at uniformly drawn timesteps (the DDPM objective)."""
+    """MSE between true and predicted noise at uniformly drawn timesteps (the DDPM objective).
+
+    With ``observed`` maps, ``map_input`` models read them, and the squared error of the voxels
+    they observed weighs ``known_weight`` against 1 for the unknown ones (the sampler
+    inpaints observed voxels anyway, so their error matters less)."""
     noise = torch.randn(x0.shape, generator=generator, device=x0.device)
     t = torch.randint(
         0,
@@ -72,7 +87,13 @@ def diffusion_loss(
         generator=generator,
         device=x0.device,
     )
-    return F.mse_loss(model(noise_scheduler.add_noise(x0, noise, t), t, tokens), noise)
+    noisy = noise_scheduler.add_noise(x0, noise, t)
+    map_input = observed if model.config.map_input else None
+    estimate = model(noisy, t, tokens, observed=map_input)
+    if observed is None or known_weight == 1.0:
+        return F.mse_loss(estimate, noise)
+    weight = torch.where(observed >= 0, known_weight, 1.0).to(x0.dtype)
+    return ((estimate - noise).square() * weight).sum() / weight.sum()
 
 
 def make_batch(
@@ -81,14 +102,23 @@ def make_batch(
     batch_size: int,
     rng: np.random.Generator,
     device: torch.device,
-) -> tuple[torch.Tensor, torch.Tensor | None]:
-    """A random augmented batch: x0 (B, 23, 40, 40) in {-1, 1} and (B, N, 6) points or None."""
+    with_maps: bool = False,
+) -> Batch:
+    """A random batch, each sample under its own flip/rotation (maps and points alike)."""
     idx = rng.choice(len(data), size=batch_size, replace=len(data) < batch_size)
     points = data.clouds(idx, config.encoder.num_points, rng) if config.encoder else None
-    gt, points = augment_batch(data.gt(idx), points, rng)
-    x0 = torch.from_numpy(np.ascontiguousarray(to_model_layout(gt), dtype=np.float32) * 2 - 1)
+    grids = data.gt(idx).astype(np.int8)
+    if with_maps:  # augmented together: ground truth and map stacked along the height axis
+        grids = np.concatenate([grids, data.local_maps(idx)], axis=-1)
+    grids, points = augment_batch(grids, points, rng)
+    grids = to_model_layout(grids)
+    height = GRID_SHAPE[2]
+    x0 = torch.from_numpy(np.ascontiguousarray(grids[:, :height], dtype=np.float32) * 2 - 1)
+    observed = None
+    if with_maps:
+        observed = torch.from_numpy(np.ascontiguousarray(grids[:, height:])).to(device)
     pts = None if points is None else torch.from_numpy(points).to(device)
-    return x0.to(device), pts
+    return Batch(x0.to(device), pts, observed)
 
 
 def train(
@@ -107,6 +137,7 @@ def train(
     checkpoint_every: int = 1000,
     keep_checkpoints: int = 2,
     conditioning: bool | None = None,
+    known_weight: float = 1.0,
     weight_decay: float = 1e-2,
     max_grad_norm: float = 1.0,
     progress: bool = True,
@@ -116,17 +147,22 @@ def train(
 
     Resuming continues bit-exactly from the newest complete checkpoint in ``out_dir`` (same
     config required). ``resume=False`` deletes earlier checkpoints and the loss log of ``out_dir``.
-    ``metadata`` is stored in the final checkpoint's config.json (e.g. the command that ran).
+    ``known_weight`` weighs the loss of the voxels the recorded running map had observed (1:
+    plain MSE). ``metadata`` is stored in the final checkpoint's config.json (e.g. the command
+    that ran).
     """
     if steps < 1 or batch_size < 1 or log_every < 1 or checkpoint_every < 1:
         raise ValueError("steps, batch_size, log_every and checkpoint_every must be >= 1")
+    if not 0.0 <= known_weight <= 1.0:
+        raise ValueError(f"known_weight must lie in [0, 1], got {known_weight}")
     if isinstance(preset, PredictorConfig):
         config = preset.validate()
     else:
         config = preset_config(preset, conditioning)
     out_dir = Path(out_dir)
     ckpt_root = out_dir / "checkpoints"
-    data = load_shards(data_dir, with_points=config.conditional)
+    with_maps = config.map_input or known_weight != 1.0
+    data = load_shards(data_dir, with_points=config.conditional, with_maps=with_maps)
     dev = pick_device(device)
 
     model = build_model(config, seed=seed).to(dev).train()
@@ -154,6 +190,7 @@ def train(
         lr=lr,
         warmup=warmup,
         seed=seed,
+        known_weight=known_weight,
         weight_decay=weight_decay,
         max_grad_norm=max_grad_norm,
     )
@@ -163,12 +200,14 @@ def train(
     t0 = time.perf_counter()
     try:
         for step in range(start + 1, steps + 1):
-            x0, points = make_batch(data, config, batch_size, rng, dev)
+            batch = make_batch(data, config, batch_size, rng, dev, with_maps)
             tokens = None
-            if points is not None:
-                keep = torch.rand(len(x0), generator=generator, device=dev) >= config.cond_dropout
-                tokens = model.encode(points, keep, generator)
-            loss = diffusion_loss(model, noise_scheduler, x0, generator, tokens)
+            if batch.points is not None:
+                keep = torch.rand(len(batch.x0), generator=generator, device=dev)
+                tokens = model.encode(batch.points, keep >= config.cond_dropout, generator)
+            loss = diffusion_loss(
+                model, noise_scheduler, batch.x0, generator, tokens, batch.observed, known_weight
+            )
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), max_grad_norm)

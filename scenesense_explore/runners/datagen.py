@@ -1,6 +1,10 @@
 """Training data for the predictor: the explorer drives through houses of a split and, once
 per ``record_every_s`` of simulated time, records the local running-map crop, the matching
-ground-truth crop, the RGB-D points in the crop frame and the pose. One shard per house."""
+ground-truth crop, the RGB-D points in the crop frame and the pose. One shard per house.
+
+Houses take turns between the ``policies`` that drive them, so the model sees the partial maps
+of more than one planner and loop. Shards already in the folder are kept (a stopped run
+resumes), and several runs over disjoint seeds may share a folder: the index lists them all."""
 
 from __future__ import annotations
 
@@ -15,7 +19,21 @@ import numpy as np
 from scenesense_explore.houses import GENERATORS, generate_house, make_house, seeds_for
 from scenesense_explore.mapping import PAPER_CROP_SHAPE
 from scenesense_explore.predictor.data import write_shard
-from scenesense_explore.runners.episode import EpisodeConfig, LatencyModel, run_episode
+from scenesense_explore.runners.episode import (
+    EpisodeConfig,
+    LatencyModel,
+    LoopConfig,
+    run_episode,
+)
+
+# name -> (method, loop kind): the planners whose partial maps datagen records
+DATAGEN_POLICIES: dict[str, tuple[str, str]] = {
+    "conservative": ("conservative", "stop_and_plan"),
+    "optimistic": ("optimistic", "stop_and_plan"),
+    "conservative-rh": ("conservative", "receding_horizon"),
+    "optimistic-rh": ("optimistic", "receding_horizon"),
+}
+INDEX_FILE = "index.json"
 
 
 @dataclass(frozen=True)
@@ -33,10 +51,19 @@ class DatagenConfig:
     generator: str = "default"  # the procedural houses' setting (houses.GENERATORS)
     house_files: tuple[str, ...] = ()  # meshes or floor plans instead of the split's houses
     house_options: Mapping[str, Any] = field(default_factory=dict)  # make_house options
+    policies: tuple[str, ...] = ("conservative",)  # DATAGEN_POLICIES, taking turns by house
 
     def __post_init__(self) -> None:
         if self.generator not in GENERATORS:
             raise ValueError(f"generator must be one of {tuple(GENERATORS)}")
+        unknown = [p for p in self.policies if p not in DATAGEN_POLICIES]
+        if not self.policies or unknown:
+            raise ValueError(
+                f"policies must be a non-empty choice from {tuple(DATAGEN_POLICIES)}, "
+                f"got {self.policies}"
+            )
+        if self.houses < 1 or self.episode_time_s <= 0 or self.record_every_s <= 0:
+            raise ValueError("houses, episode_time_s and record_every_s must be > 0")
 
 
 def _recorder(cfg: DatagenConfig, rng: np.random.Generator):
@@ -85,15 +112,19 @@ def generate(cfg: DatagenConfig, out: Path, progress: bool = True) -> list[Path]
     written = []
     what = "files" if cfg.house_files else cfg.split
     bar = tqdm(houses, desc=f"datagen {what}", unit="house", disable=not progress)
-    for name, seed, spec in bar:
+    for number, (name, seed, spec) in enumerate(bar):
         path = out / f"{name}.npz"
         if path.exists():
             written.append(path)
             continue
         rng = np.random.default_rng([cfg.seed, seed])
         rows, on_step = _recorder(cfg, rng)
+        policy = cfg.policies[number % len(cfg.policies)]
+        method, loop = DATAGEN_POLICIES[policy]
         episode = EpisodeConfig(
             seed=cfg.seed + seed,
+            method=method,
+            loop=LoopConfig(kind=loop),
             latency=LatencyModel("zero"),
             time_limit_s=cfg.episode_time_s,
             coverage_target=1.0,
@@ -110,9 +141,29 @@ def generate(cfg: DatagenConfig, out: Path, progress: bool = True) -> list[Path]
             np.stack(rows["gt"]),
             np.stack(rows["points"]) if rows["points"] else None,
             pose=np.stack(rows["pose"]),
+            policy=np.array(policy),
         )
         tmp.replace(path)
         written.append(path)
-    index = {"config": asdict(cfg), "shards": [p.name for p in written]}
-    (out / "index.json").write_text(json.dumps(index, indent=2))
+    _write_index(out, cfg, written)
     return written
+
+
+def _write_index(out: Path, cfg: DatagenConfig, written: list[Path]) -> None:
+    """``index.json``: this run's config and shards, beside those of earlier runs into ``out``
+    (kept when their shards are still there)."""
+    path = out / INDEX_FILE
+    runs = []
+    if path.is_file():
+        try:
+            old = json.loads(path.read_text())
+            runs = old.get("runs", [{"config": old.get("config"), "shards": old.get("shards")}])
+        except (ValueError, AttributeError):
+            runs = []
+    names = [p.name for p in written]
+    runs = [r for r in runs if r.get("shards") != names and r.get("config") != asdict(cfg)]
+    runs = [r for r in runs if all((out / n).exists() for n in r.get("shards") or [])]
+    runs.append({"config": asdict(cfg), "shards": names})
+    present = sorted({n for r in runs for n in r["shards"]})
+    index = {"config": asdict(cfg), "shards": names, "all_shards": present, "runs": runs}
+    path.write_text(json.dumps(index, indent=2))
