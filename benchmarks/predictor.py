@@ -1,9 +1,12 @@
-"""Latency of one full prediction (inpainting, 40x40x23, K = 4): lean default vs paper preset.
+"""Latency of one full prediction (inpainting, 40x40x23, K = 4): the shipped model vs the
+paper preset, and the planner's in-loop call (4 windows x K = 4 in one batch).
 
-Both run with random weights (latency does not depend on them) in the same process. The lean
-default is timed end to end through ``Predictor.predict``; the paper preset (conditional, DDPM,
-30 steps, guidance 3: a batch of 2K per step) is timed as its encoder plus 30 x one guided
-denoising step, measured with the same sampling loop.
+The shipped model is timed end to end through ``Predictor.predict``, for one window and for
+the four windows the planner predicts per call (the budget: at most 0.5 s on 2 threads); the
+unconditional ``lean`` preset at 6 steps (the model shipped before ``lean-map``) is timed the
+same way beside it. The paper preset (conditional, DDPM, 30 steps, guidance 3: a batch of 2K
+per step) runs with random weights (latency does not depend on them) and is timed as its
+encoder plus 30 x one guided denoising step, measured with the same sampling loop.
 """
 
 from __future__ import annotations
@@ -19,8 +22,9 @@ from scenesense_explore.predictor.encoder import subsample_points
 from scenesense_explore.predictor.model import to_model_layout
 from scenesense_explore.predictor.sampling import sample_occupancy
 
-BUDGET_S = 0.5  # issue 6: one K = 4 prediction on this 2-core CPU
+BUDGET_S = 0.5  # issue 15: one in-loop call (4 windows x K = 4) on this 2-core CPU
 K = 4
+WINDOWS = 4  # the budget's windows per call (the planner's default, PredictionConfig, is 3)
 
 
 def local_map(seed: int = 0) -> np.ndarray:
@@ -35,9 +39,14 @@ def point_cloud(n: int = 20_000, seed: int = 0) -> np.ndarray:
     return (np.random.default_rng(seed).random((n, 6)) * scale).astype(np.float32)
 
 
-def time_predict(predictor: Predictor, repeats: int, rgbd: np.ndarray | None = None) -> float:
-    """Median seconds of a full K = 4 prediction (after two warm-up calls)."""
-    m = local_map()
+def time_predict(
+    predictor: Predictor, repeats: int, rgbd: np.ndarray | None = None, windows: int = 1
+) -> float:
+    """Median seconds of a full K = 4 prediction of ``windows`` maps in one batch (after two
+    warm-up calls)."""
+    m = local_map() if windows == 1 else np.stack([local_map(i) for i in range(windows)])
+    if rgbd is not None and windows > 1:
+        rgbd = np.stack([rgbd] * windows)
     for i in range(2):
         predictor.predict(m, rgbd=rgbd, k=K, seed=i)
     times = []
@@ -88,8 +97,11 @@ def time_paper(timed_steps: int = 2) -> dict:
 
 
 def main(repeats: int = 10) -> dict:
-    lean = Predictor.from_config(preset("lean"), seed=0, device="cpu")
+    lean = Predictor.load(device="cpu")  # the shipped model
     default_s = time_predict(lean, repeats)
+    windows_s = time_predict(lean, repeats, windows=WINDOWS)
+    before = Predictor.from_config(preset("lean"), seed=0, device="cpu")
+    before_windows_s = time_predict(before, repeats, windows=WINDOWS)
     # Also on one thread: when other processes share the two cores, torch's spinning worker
     # threads can slow small ops down by 10x or more, and one thread is then the robust choice.
     threads = torch.get_num_threads()
@@ -104,8 +116,11 @@ def main(repeats: int = 10) -> dict:
         "default_k4_s": round(default_s, 3),
         "paper_k4_s": paper["paper_k4_s"],
         "speedup": round(paper["paper_k4_s"] / default_s, 1),
+        "four_windows_k4_s": round(windows_s, 3),
+        "lean_6_steps_four_windows_k4_s": round(before_windows_s, 3),
+        "four_windows_ratio_to_lean_6_steps": round(windows_s / before_windows_s, 2),
         "budget_s": BUDGET_S,
-        "within_budget": default_s <= BUDGET_S,
+        "within_budget": windows_s <= BUDGET_S,
         "default_preset": lean.config.name,
         "default_sampler": lean.config.sampler,
         "default_steps": lean.config.steps,
@@ -117,9 +132,10 @@ def main(repeats: int = 10) -> dict:
         "torch_threads": torch.get_num_threads(),
     }
     print(
-        f"lean default ({lean.config.sampler}, {lean.config.steps} steps, "
-        f"{lean.num_parameters / 1e6:.2f} M params): {default_s:.3f} s for K = {K} "
-        f"(budget {BUDGET_S} s); {one_thread_s:.3f} s on one thread"
+        f"shipped {lean.config.name} ({lean.config.sampler}, {lean.config.steps} steps, "
+        f"{lean.num_parameters / 1e6:.2f} M params): {default_s:.3f} s for K = {K}, "
+        f"{one_thread_s:.3f} s on one thread; {WINDOWS} windows x K = {K}: {windows_s:.3f} s "
+        f"(budget {BUDGET_S} s; lean at 6 steps {before_windows_s:.3f} s)"
     )
     print(f"lean + RGB-D conditioning (guidance {lean_cond.config.guidance}): {lean_cond_s:.3f} s")
     print(

@@ -278,6 +278,17 @@ def cmd_datagen(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Fit a checkpoint's vote -> probability table on a validation split and store it."""
+    from scenesense_explore.predictor import calibrate_checkpoint
+
+    fitted = calibrate_checkpoint(args.checkpoint, args.data, k=args.k, steps=args.steps)
+    for vote, prob, n in zip(fitted.votes, fitted.probability, fitted.voxels, strict=True):
+        print(f"vote {vote:.2f}: occupied {prob:.3f} ({n:,} band voxels)")
+    print(f"stored in {args.checkpoint / 'config.json'}")
+    return 0
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     """Train the occupancy diffusion model on datagen shards."""
     import shlex
@@ -587,6 +598,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-resume", action="store_true", help="start over, deleting checkpoints")
     p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser(
+        "calibrate", help="fit a checkpoint's vote -> probability table on validation data"
+    )
+    p.add_argument("--checkpoint", type=Path, required=True, help="checkpoint directory")
+    p.add_argument("--data", type=Path, required=True, help="validation shards")
+    p.add_argument("--k", type=int, default=4, help="samples voted per prediction")
+    p.add_argument("--steps", type=int, default=None, help="sampler steps (default: preset's)")
+    p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser("predict-eval", help="score the predictor against the running map")
     p.add_argument("--split", choices=[s for s in SPLITS if s != "train"], default="test")

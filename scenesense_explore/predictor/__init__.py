@@ -9,6 +9,7 @@ Training: :func:`train` on ``.npz`` shards (see :mod:`.data`); evaluation agains
 map: :func:`evaluate_predictor`; metrics: :mod:`.metrics_eval`.
 """
 
+from scenesense_explore.predictor.calibration import VoteCalibration, calibrate_checkpoint
 from scenesense_explore.predictor.checkpoint import (
     CheckpointError,
     CheckpointNotFoundError,
@@ -46,7 +47,9 @@ __all__ = [
     "PredictorConfig",
     "TrainResult",
     "UNetConfig",
+    "VoteCalibration",
     "build_model",
+    "calibrate_checkpoint",
     "evaluate_predictor",
     "load_checkpoint",
     "load_eval_data",

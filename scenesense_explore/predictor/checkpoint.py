@@ -77,6 +77,19 @@ def read_config(directory: str | Path) -> tuple[PredictorConfig, dict[str, Any]]
     return config, header.get("metadata", {})
 
 
+def update_metadata(directory: str | Path, **items: Any) -> Path:
+    """Merge ``items`` into a checkpoint's metadata (its weights are not touched)."""
+    read_config(directory)  # a clear error for anything but a checkpoint
+    path = Path(directory) / CONFIG_FILE
+    header = json.loads(path.read_text())
+    header["metadata"] = {**header.get("metadata", {}), **items}
+    text = json.dumps(header, indent=2)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+    return path
+
+
 def read_tensors(path: str | Path) -> dict[str, torch.Tensor]:
     """All tensors of a safetensors file, as CPU tensors; CheckpointError if missing or corrupt."""
     path = Path(path)

@@ -12,6 +12,7 @@ import numpy as np
 import torch
 
 from scenesense_explore.mapping import UNKNOWN, OccupancyMap
+from scenesense_explore.predictor.calibration import METADATA_KEY, VoteCalibration
 from scenesense_explore.predictor.checkpoint import load_checkpoint
 from scenesense_explore.predictor.config import DEFAULT_STEPS, GRID_SHAPE, SAMPLERS, PredictorConfig
 from scenesense_explore.predictor.encoder import subsample_points
@@ -140,6 +141,9 @@ class Predictor:
             self.model.to(memory_format=torch.channels_last)
         self.config: PredictorConfig = model.config
         self.metadata = metadata or {}
+        table = self.metadata.get(METADATA_KEY)
+        # the vote -> probability table fitted on validation (`calibrate`), if the model has one
+        self.calibration = None if table is None else VoteCalibration.from_dict(table)
 
     @classmethod
     def load(
@@ -164,6 +168,13 @@ class Predictor:
     ) -> Predictor:
         """An untrained predictor with seeded random weights (for timing and tests)."""
         return cls(build_model(config, seed=seed), {"untrained": True}, device)
+
+    def probability(self, vote: np.ndarray, observed: np.ndarray) -> np.ndarray:
+        """Occupancy probability of the voxels of a vote: the unobserved ones through the
+        calibration when the model has one; the ``observed`` ones keep their 0 or 1."""
+        if self.calibration is None:
+            return vote
+        return np.where(observed, vote, self.calibration(vote)).astype(np.float32)
 
     @property
     def conditional(self) -> bool:

@@ -49,6 +49,7 @@ class PredictionConfig:
     min_new_voxels: int = 200
     steps: int | None = None  # diffusion steps (None: the checkpoint's)
     checkpoint: str | None = None  # a checkpoint directory (None: the shipped weights)
+    calibrated: bool = True  # read votes through the checkpoint's calibration, if it has one
 
     def __post_init__(self) -> None:
         if self.source not in SOURCES:
@@ -99,15 +100,22 @@ def window_keys(occ_map: OccupancyMap, centers: np.ndarray) -> np.ndarray:
 class DiffusionSource:
     """The SceneSense-style diffusion predictor, K samples per window in one batch."""
 
-    def __init__(self, k: int = 4, steps: int | None = None, checkpoint: str | None = None):
+    def __init__(
+        self,
+        k: int = 4,
+        steps: int | None = None,
+        checkpoint: str | None = None,
+        calibrated: bool = True,
+    ):
         from scenesense_explore.predictor import Predictor
 
         self.predictor = Predictor.load(checkpoint)
-        self.k, self.steps = k, steps
+        self.k, self.steps, self.calibrated = k, steps, calibrated
 
     def predict_windows(self, occ_map: OccupancyMap, centers: np.ndarray, seed: int) -> WindowVotes:
         out = self.predictor.predict_at(occ_map, centers, k=self.k, seed=seed, steps=self.steps)
-        return WindowVotes(out.vote, out.agreement, out.first_key)
+        vote = self.predictor.probability(out.vote, out.observed) if self.calibrated else out.vote
+        return WindowVotes(vote, out.agreement, out.first_key)
 
 
 class OracleSource:
@@ -169,7 +177,7 @@ def make_source(config: PredictionConfig, ground_truth: GroundTruth) -> Predicti
         return OracleMapSource(ground_truth)
     if config.source == "heuristic":
         return HeuristicSource()
-    return DiffusionSource(config.k, config.steps, config.checkpoint)
+    return DiffusionSource(config.k, config.steps, config.checkpoint, config.calibrated)
 
 
 @dataclass
