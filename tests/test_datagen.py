@@ -79,6 +79,8 @@ def test_datagen_policies_take_turns_and_runs_share_a_folder(tmp_path):
     later = DatagenConfig(**{**cfg.__dict__, "houses": 1, "first_seed": 5})
     second = generate(later, tmp_path, progress=False)
     assert [p.name for p in second] == ["varied_train_house00005.npz"]
+    # the policy goes by the house's place in its split (5th), not by the run that made it
+    assert str(np.load(second[0])["policy"]) == "conservative-rh"
     index = json.loads((tmp_path / "index.json").read_text())
     assert index["all_shards"] == sorted(p.name for p in first + second)
     assert len(index["runs"]) == 2

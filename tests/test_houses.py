@@ -53,7 +53,7 @@ def test_houses_are_valid_and_connected(seed):
     assert reach[i, j], "start pose must be in the reachable area"
 
 
-@pytest.mark.parametrize("seed", [0, 3, 9, 17, 22, 41])
+@pytest.mark.parametrize("seed", [0, 3, 9, 17, 22, 41, 160])
 def test_varied_houses_are_valid_connected_and_keep_out_of_the_generalisation_set(seed):
     cfg = GENERATORS["varied"]
     house = generate_house(seed, cfg)

@@ -352,8 +352,10 @@ class _Builder:
         else:
             if x1 - x0 < w + 2 * margin or y1 - y0 < d + 2 * margin:
                 return False
-            cx = rng.uniform(x0 + margin + w / 2, x1 - margin - w / 2)
-            cy = rng.uniform(y0 + margin + d / 2, y1 - margin - d / 2)
+            # max(): a room exactly as wide as the set rounds to a hair less than zero room
+            x_lo, y_lo = x0 + margin + w / 2, y0 + margin + d / 2
+            cx = rng.uniform(x_lo, max(x_lo, x1 - margin - w / 2))
+            cy = rng.uniform(y_lo, max(y_lo, y1 - margin - d / 2))
             rect = (
                 _snap(cx - w / 2, 0.01),
                 _snap(cy - d / 2, 0.01),

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from scenesense_explore.houses import GENERATORS, generate_house, make_house, seeds_for
+from scenesense_explore.houses import GENERATORS, generate_house, make_house, seeds_for, split_of
 from scenesense_explore.mapping import PAPER_CROP_SHAPE
 from scenesense_explore.predictor.data import write_shard
 from scenesense_explore.runners.episode import (
@@ -104,15 +104,20 @@ def generate(cfg: DatagenConfig, out: Path, progress: bool = True) -> list[Path]
 
     out.mkdir(parents=True, exist_ok=True)
     if cfg.house_files:
-        houses = [(Path(p).stem, i, p) for i, p in enumerate(cfg.house_files)]
+        houses = [(Path(p).stem, i, p, i) for i, p in enumerate(cfg.house_files)]
     else:
         seeds = seeds_for(cfg.split, cfg.houses, start=cfg.first_seed)
         tag = "" if cfg.generator == "default" else f"{cfg.generator}_"
-        houses = [(f"{tag}{cfg.split}_house{seed:05d}", seed, seed) for seed in seeds]
+        # the policy goes by the house's place in its split, whichever run records it
+        before = sum(split_of(s) == cfg.split for s in range(cfg.first_seed))
+        houses = [
+            (f"{tag}{cfg.split}_house{seed:05d}", seed, seed, before + i)
+            for i, seed in enumerate(seeds)
+        ]
     written = []
     what = "files" if cfg.house_files else cfg.split
     bar = tqdm(houses, desc=f"datagen {what}", unit="house", disable=not progress)
-    for number, (name, seed, spec) in enumerate(bar):
+    for name, seed, spec, number in bar:
         path = out / f"{name}.npz"
         if path.exists():
             written.append(path)
