@@ -72,6 +72,12 @@ def main() -> None:
     parser.add_argument("--stride", type=int, default=1, help="score every n-th frame")
     parser.add_argument("--steps", type=int, nargs="+", default=list(STEPS))
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--include",
+        type=Path,
+        default=None,
+        help="a selection.json scored on the same frames: its checkpoints join the table",
+    )
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
     full = load_eval_data(args.val)
@@ -79,6 +85,15 @@ def main() -> None:
     trivial = trivial_scores(data.gt, data.local_map)
     rule = best_trivial(trivial)
     results = {}
+    if args.include is not None:
+        earlier = json.loads(args.include.read_text())
+        if (earlier["val"], earlier["stride"], earlier["frames"]) != (
+            str(args.val),
+            args.stride,
+            len(data.gt),
+        ):
+            raise SystemExit(f"{args.include} was scored on other frames")
+        results.update(earlier["checkpoints"])
     for item in args.checkpoint:
         name, _, path = item.partition("=")
         results[name] = score_checkpoint(Path(path), data, args.steps, args.seed)
