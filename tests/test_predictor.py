@@ -170,7 +170,7 @@ class TwoGridOracle(torch.nn.Module):
         self.grids = grids  # (2, 23, 40, 40) in {-1, 1}
         self.alpha_bar = training_scheduler(TINY.schedule).alphas_cumprod
 
-    def forward(self, x, t, tokens=None):
+    def forward(self, x, t, tokens=None, observed=None):
         a, s = self.alpha_bar[t].sqrt(), (1 - self.alpha_bar[t]).sqrt()
         d2 = ((x[:, None] - a * self.grids[None]) ** 2).flatten(2).sum(-1)
         w = torch.softmax(-d2 / (2 * s * s), dim=1)
