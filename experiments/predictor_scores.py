@@ -58,19 +58,36 @@ def score_set(predictor, data, steps: int, threshold: float, seed: int) -> dict:
     }
 
 
+def validation_grid(predictor, data, seed: int, steps_grid=STEPS) -> tuple[list[dict], dict]:
+    """Every (steps, threshold) on the validation split: the score rows (with seconds per
+    frame) and, per steps, the vote's calibration."""
+    from scenesense_explore.predictor.evaluation import predict_votes
+    from scenesense_explore.predictor.scores import all_scores, calibration
+
+    rows, calibrations = [], {}
+    for steps in steps_grid:
+        t0 = time.perf_counter()
+        votes = predict_votes(predictor, data, k=K, steps=steps, seed=seed, progress=False)
+        seconds = round((time.perf_counter() - t0) / len(data.gt), 4)
+        calibrations[steps] = calibration(votes, data.gt, data.local_map, K)
+        for threshold in THRESHOLDS:
+            scores = all_scores(votes >= threshold, data.gt, data.local_map)
+            rows.append(
+                {"steps": steps, "threshold": threshold, "seconds_per_frame": seconds, **scores}
+            )
+    return rows, calibrations
+
+
+def best_row(rows: list[dict]) -> dict:
+    """The row with the highest F1 on the unobserved part (ties: fewer steps)."""
+    return max(rows, key=lambda r: (r["f1_unobserved"], -r["steps"]))
+
+
 def choose_on_validation(predictor, data, seed: int) -> tuple[dict, list[dict]]:
     """Every (steps, threshold) on the validation split; the choice maximises F1 on the
     unobserved part (ties: fewer steps)."""
-    from scenesense_explore.predictor.evaluation import predict_votes
-    from scenesense_explore.predictor.scores import all_scores
-
-    rows = []
-    for steps in STEPS:
-        votes = predict_votes(predictor, data, k=K, steps=steps, seed=seed)
-        for threshold in THRESHOLDS:
-            scores = all_scores(votes >= threshold, data.gt, data.local_map)
-            rows.append({"steps": steps, "threshold": threshold, **scores})
-    best = max(rows, key=lambda r: (r["f1_unobserved"], -r["steps"]))
+    rows, _ = validation_grid(predictor, data, seed)
+    best = best_row(rows)
     return {"steps": best["steps"], "threshold": best["threshold"]}, rows
 
 

@@ -14,38 +14,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
+from predictor_scores import K, best_row, validation_grid  # this script's folder
+
 STEPS = (3, 4, 6, 10)
-THRESHOLDS = (0.25, 0.5, 0.75)
-K = 4
 
 
 def score_checkpoint(path: Path, data, steps_grid, seed: int) -> dict:
     """Every (steps, threshold) on ``data``; the best by F1 on the unobserved part."""
     from scenesense_explore.predictor import Predictor
-    from scenesense_explore.predictor.evaluation import predict_votes
-    from scenesense_explore.predictor.scores import all_scores, calibration
 
     predictor = Predictor.load(path)
-    rows, calibrations = [], {}
-    for steps in steps_grid:
-        t0 = time.perf_counter()
-        votes = predict_votes(predictor, data, k=K, steps=steps, seed=seed, progress=False)
-        seconds = (time.perf_counter() - t0) / len(data.gt)
-        calibrations[steps] = calibration(votes, data.gt, data.local_map, K)
-        for threshold in THRESHOLDS:
-            scores = all_scores(votes >= threshold, data.gt, data.local_map)
-            rows.append(
-                {
-                    "steps": steps,
-                    "threshold": threshold,
-                    "seconds_per_frame": round(seconds, 4),
-                    **scores,
-                }
-            )
-    best = max(rows, key=lambda r: (r["f1_unobserved"], -r["steps"]))
+    rows, calibrations = validation_grid(predictor, data, seed, steps_grid)
+    best = best_row(rows)
     return {
         "checkpoint": str(path),
         "preset": predictor.config.name,

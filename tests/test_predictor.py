@@ -170,7 +170,7 @@ class TwoGridOracle(torch.nn.Module):
         self.grids = grids  # (2, 23, 40, 40) in {-1, 1}
         self.alpha_bar = training_scheduler(TINY.schedule).alphas_cumprod
 
-    def forward(self, x, t, tokens=None, observed=None):
+    def forward(self, x, t, tokens=None, map_channels=None):
         a, s = self.alpha_bar[t].sqrt(), (1 - self.alpha_bar[t]).sqrt()
         d2 = ((x[:, None] - a * self.grids[None]) ** 2).flatten(2).sum(-1)
         w = torch.softmax(-d2 / (2 * s * s), dim=1)
@@ -301,8 +301,8 @@ def test_map_input_model_reads_the_observation(tiny_map):
     seen = torch.from_numpy(to_model_layout(random_map(0, 0.3))[None])
     unseen = torch.full_like(seen, -1)
     with torch.no_grad():
-        a = tiny_map.model(x, t, observed=seen)
-        b = tiny_map.model(x, t, observed=unseen)
+        a = tiny_map.model(x, t, map_channels=tiny_map.model.map_channels(seen))
+        b = tiny_map.model(x, t, map_channels=tiny_map.model.map_channels(unseen))
     assert a.shape == x.shape and not torch.allclose(a, b)
     with pytest.raises(ValueError, match="observed map"):
         tiny_map.model(x, t)
@@ -473,7 +473,9 @@ def test_weighted_loss_ignores_known_voxels_at_zero_weight():
     noise = torch.randn(x0.shape, generator=gen)
     t = torch.randint(0, 1000, (1,), generator=gen)
     with torch.no_grad():
-        est = model(noise_scheduler.add_noise(x0, noise, t), t, observed=observed)
+        est = model(
+            noise_scheduler.add_noise(x0, noise, t), t, map_channels=model.map_channels(observed)
+        )
     unknown = observed < 0
     expected = (est - noise)[unknown].square().mean()
     assert torch.allclose(weighted.detach(), expected, rtol=1e-5)

@@ -118,7 +118,7 @@ class OccupancyData:
         if self.known_bits is None or self.occupied_bits is None:
             raise ValueError("this data set was loaded without its running maps")
         known, occupied = _unpack(self.known_bits[idx]), _unpack(self.occupied_bits[idx])
-        return np.where(known, occupied.astype(np.int8), np.int8(-1)).astype(np.int8)
+        return np.where(known, occupied, -1).astype(np.int8)
 
     def clouds(self, idx: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
         """float32 (len(idx), n, 6) clouds, each a fresh random subset of its sample's points."""

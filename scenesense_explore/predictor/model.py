@@ -71,22 +71,27 @@ class OccupancyDenoiser(nn.Module):
             tokens = torch.where(has_points.view(-1, 1, 1), tokens, null)
         return tokens
 
+    def map_channels(self, observed: torch.Tensor) -> torch.Tensor:
+        """The observed map (B, 23, 40, 40; -1 unknown, 0 free, 1 occupied) as the two input
+        channel groups of a ``map_input`` model (observed occupied, observed free); constant
+        over a sampling run, so the sampler builds it once."""
+        occupied, free = observed == 1, observed == 0
+        return torch.cat([occupied, free], dim=1).to(torch.float32)
+
     def forward(
         self,
         sample: torch.Tensor,
         timestep: torch.Tensor,
         tokens: torch.Tensor | None = None,
-        observed: torch.Tensor | None = None,
+        map_channels: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Noise prediction for ``sample`` at ``timestep``; conditional models need ``tokens``,
-        ``map_input`` models the ``observed`` map (B, 23, 40, 40): -1 unknown, 0 free, 1 occ."""
+        ``map_input`` models the observed map as :meth:`map_channels`."""
         net_input = sample
         if self.config.map_input:
-            if observed is None or observed.shape != sample.shape:
-                raise ValueError("this model reads the observed map: pass observed like sample")
-            occupied = (observed == 1).to(sample.dtype)
-            free = (observed == 0).to(sample.dtype)
-            net_input = torch.cat([sample, occupied, free], dim=1)
+            if map_channels is None or map_channels.shape[1] != 2 * sample.shape[1]:
+                raise ValueError("this model reads the observed map: pass map_channels(observed)")
+            net_input = torch.cat([sample, map_channels.to(sample.dtype)], dim=1)
         if self.encoder is None:
             out = self.unet(net_input, timestep).sample
         else:

@@ -57,19 +57,19 @@ def _guided_noise(
     t: torch.Tensor,
     tokens: torch.Tensor | None,
     guidance: float,
-    observed: torch.Tensor | None,
+    map_channels: torch.Tensor | None,
 ) -> torch.Tensor:
     """Noise estimate. ``tokens`` as prepared by :func:`_guidance_tokens`: None (the
     unconditional estimate), the conditioning tokens (s = 1), or conditioning and null tokens
-    stacked, for eps = eps_null + s * (eps_cond - eps_null) in one batch. ``observed`` is
-    handed to ``map_input`` models (None for the others)."""
+    stacked, for eps = eps_null + s * (eps_cond - eps_null) in one batch. ``map_channels``
+    are handed to ``map_input`` models (None for the others)."""
     if tokens is None:
         # unconditional net, or a conditional one given its null token
-        return model(x, t, observed=observed)
+        return model(x, t, map_channels=map_channels)
     if guidance == 1.0:
-        return model(x, t, tokens, observed=observed)
-    both = None if observed is None else torch.cat([observed, observed])
-    cond, uncond = model(torch.cat([x, x]), t, tokens, observed=both).chunk(2)
+        return model(x, t, tokens, map_channels=map_channels)
+    both = None if map_channels is None else torch.cat([map_channels, map_channels])
+    cond, uncond = model(torch.cat([x, x]), t, tokens, map_channels=both).chunk(2)
     return uncond + guidance * (cond - uncond)
 
 
@@ -115,14 +115,14 @@ def sample_occupancy(
     shape, batch = observed.shape, observed.shape[0]
     x = torch.randn(shape, generator=generator, device=device) * scheduler.init_noise_sigma
     tokens = _guidance_tokens(model, tokens, guidance)
-    map_input = None
+    map_channels = None
     if model.config.map_input:  # the ablation without inpainting observes nothing
-        map_input = observed if inpaint else torch.full_like(observed, -1)
+        map_channels = model.map_channels(observed if inpaint else torch.full_like(observed, -1))
     for t in scheduler.timesteps:
         if inpaint:
             noise = torch.randn(shape, generator=generator, device=device)
             x = torch.where(known, scheduler.add_noise(clean, noise, t.expand(batch)), x)
         model_x = scheduler.scale_model_input(x, t)
-        eps = _guided_noise(model, model_x, t, tokens, guidance, map_input)
+        eps = _guided_noise(model, model_x, t, tokens, guidance, map_channels)
         x = scheduler.step(eps, t, x, generator=generator).prev_sample
     return torch.where(known, clean, x) if inpaint else x

@@ -88,8 +88,8 @@ def diffusion_loss(
         device=x0.device,
     )
     noisy = noise_scheduler.add_noise(x0, noise, t)
-    map_input = observed if model.config.map_input else None
-    estimate = model(noisy, t, tokens, observed=map_input)
+    channels = model.map_channels(observed) if model.config.map_input else None
+    estimate = model(noisy, t, tokens, map_channels=channels)
     if observed is None or known_weight == 1.0:
         return F.mse_loss(estimate, noise)
     weight = torch.where(observed >= 0, known_weight, 1.0).to(x0.dtype)

@@ -166,9 +166,14 @@ def _write_index(out: Path, cfg: DatagenConfig, written: list[Path]) -> None:
         except (ValueError, AttributeError):
             runs = []
     names = [p.name for p in written]
-    runs = [r for r in runs if r.get("shards") != names and r.get("config") != asdict(cfg)]
-    runs = [r for r in runs if all((out / n).exists() for n in r.get("shards") or [])]
-    runs.append({"config": asdict(cfg), "shards": names})
+    this = json.loads(json.dumps(asdict(cfg)))  # as stored: tuples read back as lists
+    # a run repeated replaces itself; runs whose shards were deleted are forgotten
+    runs = [
+        r
+        for r in runs
+        if r.get("config") != this and all((out / n).exists() for n in r.get("shards") or [])
+    ]
+    runs.append({"config": this, "shards": names})
     present = sorted({n for r in runs for n in r["shards"]})
-    index = {"config": asdict(cfg), "shards": names, "all_shards": present, "runs": runs}
+    index = {"config": this, "shards": names, "all_shards": present, "runs": runs}
     path.write_text(json.dumps(index, indent=2))
