@@ -16,10 +16,13 @@ import pytest
 from scenesense_explore.runners.sweep import (
     CONFIG_FILE,
     RESULTS_FILE,
+    RUNNERS,
     SweepConfig,
     SweepConfigError,
     append_row,
     drop_partial_line,
+    job_key,
+    job_predictor,
     prepare_folder,
     read_rows,
     row_key,
@@ -165,6 +168,42 @@ def test_a_failing_episode_is_recorded_and_the_sweep_goes_on(tmp_path):
     assert again.ran == 0 and again.failed == 1  # done is done; --retry-failed reruns it
     report = write_report(tmp_path / "out")[0].read_text()
     assert "## Failed episodes" in report and "missing.ply" in report
+
+
+def test_rows_made_with_other_predictor_weights_run_again(tmp_path, monkeypatch):
+    from scenesense_explore.predictor import DEFAULT_WEIGHTS
+    from scenesense_explore.predictor.checkpoint import fingerprint
+
+    data = {**TINY, "seeds": 1, "methods": [{"name": "conservative"}, {"name": "scenesense"}]}
+    config = SweepConfig.from_dict(data)
+    baseline, diffusion = config.jobs()
+    shipped = fingerprint(DEFAULT_WEIGHTS)
+    assert job_predictor(baseline) is None and job_predictor(diffusion) == shipped
+    other = {**data, "methods": [{"name": "scenesense", "prediction": {"checkpoint": "nope"}}]}
+    with pytest.raises(FileNotFoundError, match="nope"):
+        job_predictor(SweepConfig.from_dict(other).jobs()[0])
+
+    ran: list[str] = []
+
+    def fake_runner(jobs, workers, address):
+        for job in jobs:
+            ran.append(job["name"])
+            yield {
+                "job": {k: v for k, v in job.items() if k != "code_version"},
+                "error": None,
+                "predictor": job_predictor(job),
+            }
+
+    monkeypatch.setitem(RUNNERS, "local", fake_runner)
+    out = tmp_path / "out"
+    prepare_folder(config, out)
+    for job, weights in ((baseline, None), (diffusion, "0123456789abcdef")):
+        append_row(out / RESULTS_FILE, {"job": job, "error": None, "predictor": weights})
+    outcome = run_sweep(config, out, progress=False)
+    assert ran == ["scenesense"] and outcome.ran == 1
+    assert {job_key(r["job"]): r["predictor"] for r in outcome.rows}[job_key(diffusion)] == shipped
+    assert run_sweep(config, out, progress=False).ran == 0  # now up to date
+    assert ran == ["scenesense"]
 
 
 # ---------------------------------------------------------------------- kill and resume

@@ -6,6 +6,8 @@ A checkpoint directory holds ``config.json`` (format tag, the PredictorConfig, f
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -52,6 +54,26 @@ def save_checkpoint(
     save_file(state, str(directory / WEIGHTS_FILE), metadata={"format": FORMAT})
     (directory / CONFIG_FILE).write_text(text)
     return directory
+
+
+def fingerprint(directory: str | Path) -> str:
+    """A short hash of a checkpoint's config and weights: results made with other weights
+    (or another calibration, which lives in the config) carry another fingerprint."""
+    paths = [Path(directory).resolve() / name for name in (CONFIG_FILE, WEIGHTS_FILE)]
+    for path in paths:
+        if not path.is_file():
+            raise CheckpointNotFoundError(f"{path} does not exist")
+    stamps = tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in paths)
+    return _hash_files(stamps)
+
+
+@functools.lru_cache(maxsize=16)
+def _hash_files(stamps: tuple[tuple[str, int, int], ...]) -> str:
+    """sha256 of the files, cached while their paths, times and sizes stay the same."""
+    digest = hashlib.sha256()
+    for path, _, _ in stamps:
+        digest.update(Path(path).read_bytes())
+    return digest.hexdigest()[:16]
 
 
 def read_config(directory: str | Path) -> tuple[PredictorConfig, dict[str, Any]]:

@@ -170,6 +170,17 @@ class HeuristicSource:
         return heuristic(window, self.reach, self.min_run).astype(np.float32)
 
 
+def predictor_fingerprint(config: PredictionConfig | None) -> str | None:
+    """The fingerprint of the checkpoint that ``config`` predicts with (None: no diffusion
+    model), so that results made with other weights can be told apart."""
+    if config is None or config.source != "scenesense":
+        return None
+    from scenesense_explore.predictor import DEFAULT_WEIGHTS
+    from scenesense_explore.predictor.checkpoint import fingerprint
+
+    return fingerprint(config.checkpoint or DEFAULT_WEIGHTS)
+
+
 def make_source(config: PredictionConfig, ground_truth: GroundTruth) -> PredictionSource:
     if config.source == "oracle":
         return OracleSource(ground_truth)

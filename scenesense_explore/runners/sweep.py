@@ -264,6 +264,13 @@ def episode_config(job: Mapping):
     )
 
 
+def job_predictor(job: Mapping) -> str | None:
+    """The fingerprint of the diffusion checkpoint a job predicts with (None: it uses none)."""
+    from scenesense_explore.runners.prediction import predictor_fingerprint
+
+    return predictor_fingerprint(episode_config(job).prediction_config())
+
+
 def run_job(job: Mapping) -> dict:
     """One episode, in a fresh process (OMPL seeds its random stream once per process).
     An episode that raises becomes a row with its error and traceback."""
@@ -273,7 +280,9 @@ def run_job(job: Mapping) -> dict:
     t0 = time.perf_counter()
     job = dict(job)
     row: dict[str, Any] = {"job": job, "code_version": job.pop("code_version", None)}
+    row["predictor"] = None
     try:
+        row["predictor"] = job_predictor(job)
         house = make_house(job["house"], **job.get("house_options", {}))
         result = run_episode(house, episode_config(job))
         metrics = dict(result.metrics)
@@ -480,9 +489,10 @@ def run_sweep(
     if retry_failed:
         done = {k: r for k, r in done.items() if r["error"] is None}
     jobs = config.jobs()
-    todo = [j for j in jobs if job_key(j) not in done]
+    todo = [j for j in jobs if job_key(j) not in done or _stale(done[job_key(j)], j)]
     version = code_version()
-    failed = sum(done[job_key(j)]["error"] is not None for j in jobs if job_key(j) in done)
+    kept = [done[job_key(j)] for j in jobs if j not in todo]
+    failed = sum(r["error"] is not None for r in kept)
     passes = [
         ([j for j in todo if j["latency"]["kind"] != "measured"], workers),
         ([j for j in todo if j["latency"]["kind"] == "measured"], measured_workers),
@@ -503,6 +513,13 @@ def run_sweep(
     finally:
         bar.close()
     return SweepOutcome([done[job_key(j)] for j in jobs], len(todo), failed)
+
+
+def _stale(row: Mapping, job: Mapping) -> bool:
+    """A row made with other predictor weights than the job would use now (or before rows
+    recorded them): its episode would not be the same, so it runs again."""
+    current = job_predictor(job)
+    return current is not None and row.get("predictor") != current
 
 
 def load_results(folder: str | Path) -> tuple[SweepConfig, list[dict]]:
