@@ -23,6 +23,7 @@ from scenesense_explore.runners.sweep import (
     drop_partial_line,
     job_key,
     job_predictor,
+    limit_threads,
     prepare_folder,
     read_rows,
     row_key,
@@ -189,7 +190,7 @@ def test_rows_made_with_other_predictor_weights_run_again(tmp_path, monkeypatch)
         for job in jobs:
             ran.append(job["name"])
             yield {
-                "job": {k: v for k, v in job.items() if k != "code_version"},
+                "job": {k: v for k, v in job.items() if k not in ("code_version", "threads")},
                 "error": None,
                 "predictor": job_predictor(job),
             }
@@ -204,6 +205,19 @@ def test_rows_made_with_other_predictor_weights_run_again(tmp_path, monkeypatch)
     assert {job_key(r["job"]): r["predictor"] for r in outcome.rows}[job_key(diffusion)] == shipped
     assert run_sweep(config, out, progress=False).ran == 0  # now up to date
     assert ran == ["scenesense"]
+
+
+def test_episodes_side_by_side_each_get_their_share_of_the_cores(monkeypatch):
+    torch = pytest.importorskip("torch")
+    before = torch.get_num_threads()
+    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        monkeypatch.delenv(name, raising=False)
+    try:
+        assert limit_threads(None) is None and "OMP_NUM_THREADS" not in os.environ
+        assert limit_threads(1) == 1
+        assert torch.get_num_threads() == 1 and os.environ["OMP_NUM_THREADS"] == "1"
+    finally:
+        torch.set_num_threads(before)
 
 
 # ---------------------------------------------------------------------- kill and resume

@@ -13,6 +13,7 @@ import json
 import multiprocessing as mp
 import os
 import subprocess
+import sys
 import time
 import tomllib
 import traceback
@@ -271,6 +272,20 @@ def job_predictor(job: Mapping) -> str | None:
     return predictor_fingerprint(episode_config(job).prediction_config())
 
 
+def limit_threads(threads: int | None) -> int | None:
+    """Cap this process's numeric threads (torch, OpenMP, BLAS) at ``threads``: episodes
+    that run side by side would otherwise each start a thread per core and slow each other
+    down several times over (two diffusion episodes on two cores: about 4x per prediction)."""
+    if threads is None:
+        return None
+    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[name] = str(threads)
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(threads)
+    return threads
+
+
 def run_job(job: Mapping) -> dict:
     """One episode, in a fresh process (OMPL seeds its random stream once per process).
     An episode that raises becomes a row with its error and traceback."""
@@ -280,6 +295,7 @@ def run_job(job: Mapping) -> dict:
     t0 = time.perf_counter()
     job = dict(job)
     row: dict[str, Any] = {"job": job, "code_version": job.pop("code_version", None)}
+    row["threads"] = limit_threads(job.pop("threads", None))
     row["predictor"] = None
     try:
         row["predictor"] = job_predictor(job)
@@ -503,7 +519,8 @@ def run_sweep(
         for batch, n in passes:
             if not batch:
                 continue
-            tagged = [{**j, "code_version": version} for j in batch]
+            threads = 1 if backend == "ray" else max(1, (os.cpu_count() or 1) // n)
+            tagged = [{**j, "code_version": version, "threads": threads} for j in batch]
             for row in RUNNERS[backend](tagged, n, address):
                 append_row(results, row)
                 done[job_key(row["job"])] = row
