@@ -105,6 +105,8 @@ def _planner_overrides(args: argparse.Namespace) -> dict:
     settings: dict = {"ompl": ompl} if ompl else {}
     if args.goal_rule is not None:
         settings["goal_rule"] = args.goal_rule
+    if args.soft_weight is not None:
+        settings["soft_weight"] = args.soft_weight
     return settings
 
 
@@ -198,6 +200,9 @@ DEMO_METHODS = ("conservative", "optimistic", "scenesense-vote")
 # one planner for all, replanning while moving (where prediction changes the most:
 # experiments/results/headline_rh/)
 DEMO_ARGS = ("--ompl-planner", "BITstar", "--iterations", "1000", "--loop", "receding_horizon")
+# the prediction methods' soft weight chosen for predictor v2 on validation houses
+# (experiments/results/vote_tuning/), as the headline runs them
+DEMO_SOFT_WEIGHT = 0.0
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -206,6 +211,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     without and with prediction side by side."""
     from scenesense_explore.houses import seeds_for
     from scenesense_explore.houses.render import save_house_picture
+    from scenesense_explore.planners import METHODS
     from scenesense_explore.runners import run_episode
     from scenesense_explore.runners.report import side_by_side, write_episode
 
@@ -213,9 +219,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     rows = []
     for method in DEMO_METHODS:
+        predicts = METHODS[method].prediction is not None
+        soft = ["--soft-weight", str(DEMO_SOFT_WEIGHT)] if predicts else []
         ns = build_parser().parse_args(
             ["explore", "--house", str(house), "--method", method, "--out", str(out / method)]
-            + list(DEMO_ARGS)
+            + [*DEMO_ARGS, *soft]
         )
         result = run_episode(house, _episode_config(ns), progress=True)
         write_episode(result, out / method)
@@ -489,6 +497,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--ompl-planner", choices=sorted(PLANNERS), default=None, help="the OMPL algorithm"
     )
     p.add_argument("--iterations", type=int, default=None, help="OMPL iteration budget")
+    p.add_argument(
+        "--soft-weight",
+        type=float,
+        default=None,
+        help="prediction methods: extra metres per metre through predicted occupancy (0: none)",
+    )
     p.add_argument("--loop", choices=LOOPS, default=LOOPS[0], help="the exploration loop")
     p.add_argument(
         "--replan-period", type=float, default=None, help="receding horizon: s between cycles"

@@ -117,6 +117,18 @@ def test_cli_choices_come_from_the_registries():
         parser.parse_args(["explore", "--ompl-planner", "FMT", "--out", "x"])
 
 
+def test_the_soft_weight_reaches_prediction_methods_and_is_refused_elsewhere():
+    from scenesense_explore.cli import _episode_config
+    from scenesense_explore.planners import make_method
+
+    args = ["explore", "--out", "x", "--soft-weight", "0"]
+    cfg = _episode_config(build_parser().parse_args([*args, "--method", "scenesense-vote"]))
+    assert cfg.planner_settings == {"soft_weight": 0.0}
+    cfg = _episode_config(build_parser().parse_args([*args, "--method", "optimistic"]))
+    with pytest.raises(ValueError, match=r"unknown FrontierExplorer settings.*soft_weight"):
+        make_method(cfg.method, cfg.planner, cfg.planner_settings)
+
+
 def test_plans_are_checked_when_made():
     with pytest.raises(ValueError, match="status"):
         Plan("teleported")
