@@ -395,6 +395,8 @@ def run_local(jobs: list[dict], workers: int, address: str | None) -> Iterator[d
     """A spawn process pool, one fresh process per episode."""
     if address is not None:
         raise SweepConfigError("--address is for the ray backend")
+    share = max(1, (os.cpu_count() or 1) // workers)  # each episode's numeric threads
+    jobs = [{**job, "threads": share} for job in jobs]
     with mp.get_context("spawn").Pool(workers, maxtasksperchild=1) as pool:
         try:
             yield from pool.imap_unordered(run_job, jobs)
@@ -429,7 +431,7 @@ def run_ray(jobs: list[dict], workers: int, address: str | None) -> Iterator[dic
     try:
         while queue or in_flight:
             while queue and len(in_flight) < workers:
-                in_flight.append(task.remote(queue.pop(0)))
+                in_flight.append(task.remote({**queue.pop(0), "threads": 1}))  # num_cpus=1
             done, in_flight = ray.wait(in_flight, num_returns=1)
             yield ray.get(done[0])
     finally:
@@ -507,8 +509,8 @@ def run_sweep(
     jobs = config.jobs()
     todo = [j for j in jobs if job_key(j) not in done or _stale(done[job_key(j)], j)]
     version = code_version()
-    kept = [done[job_key(j)] for j in jobs if j not in todo]
-    failed = sum(r["error"] is not None for r in kept)
+    rerun = {job_key(j) for j in todo}
+    failed = sum(done[k]["error"] is not None for k in map(job_key, jobs) if k not in rerun)
     passes = [
         ([j for j in todo if j["latency"]["kind"] != "measured"], workers),
         ([j for j in todo if j["latency"]["kind"] == "measured"], measured_workers),
@@ -519,8 +521,7 @@ def run_sweep(
         for batch, n in passes:
             if not batch:
                 continue
-            threads = 1 if backend == "ray" else max(1, (os.cpu_count() or 1) // n)
-            tagged = [{**j, "code_version": version, "threads": threads} for j in batch]
+            tagged = [{**j, "code_version": version} for j in batch]
             for row in RUNNERS[backend](tagged, n, address):
                 append_row(results, row)
                 done[job_key(row["job"])] = row
