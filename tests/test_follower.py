@@ -68,13 +68,13 @@ def drive(
 ) -> Run:
     """Follow ``path`` from its start (moved by ``offset`` metres), then let the robot brake
     to a stop. ``run_up``: first drive straight along ``yaw`` at this speed (m/s) for a
-    second, and move the path to start where the robot then is, so that it meets the path
-    moving (0: from rest)."""
+    second, and move the path to start where the robot then is (less ``offset``), so that it
+    meets the path moving (0: from rest)."""
     robot.reset(np.array([path[0, 0] + offset[0], path[0, 1] + offset[1], yaw]))
     if run_up > 0:
         for _ in range(10):
             robot.step(run_up, 0.0, CONTROL_S)
-        path = path + (robot.pose[:2] - path[0])
+        path = path + (robot.pose[:2] - path[0]) - offset
     follower = PathFollower(path, config)
     worst, elapsed, speeds, commands = 0.0, 0.0, [], []
     while elapsed < TIME_LIMIT_S:
@@ -279,3 +279,49 @@ def test_a_robot_on_the_edge_of_its_allowance_is_not_held_still(robot):
     assert run.done and run.worst <= MARGIN - 0.004
     assert longest_stop(run.speeds) <= 0.4 + 1e-9  # the 10° turn that makes room
     assert longest_stop(held.speeds) >= 3.0
+
+
+# The rolling join of house 29, seed 0, heuristic, zero latency, at t = 52.1 s (metres, from
+# where the robot was): on along its heading (west) while it slows, round a circle of 0.22 m
+# through south and east until it faces the new path, then straight to it and on.
+U_TURN_JOIN = np.array(
+    [
+        [7.995, 2.495],
+        [7.826, 2.474],
+        [7.784, 2.465],
+        [7.743, 2.449],
+        [7.706, 2.426],
+        [7.674, 2.397],
+        [7.647, 2.362],
+        [7.626, 2.324],
+        [7.613, 2.283],
+        [7.607, 2.239],
+        [7.608, 2.196],
+        [7.617, 2.153],
+        [7.633, 2.113],
+        [7.656, 2.076],
+        [7.686, 2.043],
+        [7.72, 2.016],
+        [7.758, 1.996],
+        [7.8, 1.982],
+        [7.843, 1.976],
+        [7.886, 1.978],
+        [7.929, 1.987],
+        [7.969, 2.003],
+        [8.006, 2.026],
+        [8.039, 2.055],
+        [8.393, 2.482],
+        [8.654, 2.807],
+        [8.635, 3.267],
+    ]
+) - [7.995, 2.495]
+
+
+def test_a_loop_within_the_lookahead_is_driven_not_cut(robot):
+    # a little way into the loop, all of it lies within the lookahead of the robot, so the
+    # follower skipped it, turned in place and drove straight across, 0.22 m off the path,
+    # into a box
+    run = drive(robot, U_TURN_JOIN, -3.021, run_up=0.68, offset=(0.004, -0.044))
+    assert longest_stop(run.speeds) < STOP_S - 1e-9
+    assert run.done
+    assert run.worst <= MARGIN

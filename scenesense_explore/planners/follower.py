@@ -181,7 +181,13 @@ class PathFollower:
             self.done = True
             return None
         # advance past segments whose end is behind us or within the lookahead (the corner
-        # reach for a sharp vertex)
+        # reach for a sharp vertex), but not past a lookahead and a braking distance along
+        # the path from the robot, and aim no further along it than one more lookahead: on a
+        # loop smaller than the lookahead (a rolling U-turn) every vertex is near, and pure
+        # pursuit skipped the loop and drove straight across (the chord check below then
+        # pulls the target back onto the loop)
+        here = self._position(xy)
+        horizon = here + cfg.lookahead + self._reach
         while self.progress < len(self.path) - 2:
             a, b = self.path[self.progress], self.path[self.progress + 1]
             seg = b - a
@@ -189,8 +195,10 @@ class PathFollower:
             reach = cfg.corner_reach if self._sharp[self.progress + 1] else cfg.lookahead
             if t < 1.0 and np.hypot(*(b - xy)) > reach:
                 break
+            if self._arc[self.progress + 1] > horizon:
+                break
             self.progress += 1
-        target, along = self._lookahead_point(xy)
+        target, along = self._lookahead_point(xy, horizon + cfg.lookahead)
         speed = cfg.cruise_speed * min(1.0, to_end / cfg.slow_down_distance + 0.3)
         start, radius, held = 0.0, np.inf, np.inf
         if self._braking:
@@ -295,11 +303,21 @@ class PathFollower:
         dist = np.hypot(*np.moveaxis(a + t[..., None] * d - points[:, None, :], -1, 0))
         return np.where(self._arc[1:] >= lo, dist, np.inf).min(axis=1)
 
-    def _lookahead_point(self, xy: np.ndarray) -> tuple[np.ndarray, float]:
-        """The target point and its distance (m) along the path from the start."""
+    def _position(self, xy: np.ndarray) -> float:
+        """How far along the path (m) the robot is: its nearest point on the stretch it can
+        be on (see ``rest``)."""
+        k = self.progress
+        back = self._arc[k] - self.config.lookahead - self._reach
+        return self._foot(xy, max(back, 0.0), self._arc[k + 1])[1]
+
+    def _lookahead_point(self, xy: np.ndarray, horizon: float) -> tuple[np.ndarray, float]:
+        """The target point and its distance (m) along the path from the start: the first
+        point of the path a lookahead from ``xy``, a sharp vertex, or the point ``horizon``
+        metres along, whichever comes first along the path."""
         for k in range(self.progress, len(self.path) - 1):
             a, b = self.path[k], self.path[k + 1]
-            if np.hypot(*(b - xy)) >= self.config.lookahead:
+            outside = np.hypot(*(b - xy)) >= self.config.lookahead
+            if outside:
                 # first point on segment a-b at lookahead distance from xy
                 d = b - a
                 f = a - xy
@@ -308,10 +326,12 @@ class PathFollower:
                 disc = qb * qb - 4 * qa * qc
                 if qa > 0 and disc >= 0:
                     t = (-qb + np.sqrt(disc)) / (2 * qa)
-                    if 0.0 <= t <= 1.0:
-                        return a + t * d, self._arc[k] + t * self._lengths[k]
-                return b, self._arc[k + 1]
-            if self._sharp[k + 1]:  # wait at a sharp vertex until within the corner reach
+                    along = self._arc[k] + t * self._lengths[k]
+                    if 0.0 <= t <= 1.0 and along <= horizon:
+                        return a + t * d, along
+            if self._arc[k + 1] > horizon:
+                return self._point_at(horizon), horizon
+            if outside or self._sharp[k + 1]:  # a sharp vertex: wait for the corner reach
                 return b, self._arc[k + 1]
         return self.path[-1], self._arc[-1]
 
