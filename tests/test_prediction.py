@@ -356,3 +356,56 @@ def test_a_replan_counts_as_a_wrong_prediction_only_where_the_path_relied_on_one
     runner.env.map.integrate_points(np.array([*(post + [0.0, 0.5]), 0.5]), points)
     assert not runner.path_still_valid()
     assert runner.wrong_prediction_replans == wrong
+
+
+def _candidate_utilities(settings: dict, agreement: float | None) -> np.ndarray:
+    """The candidate utilities an oracle-method planner gives on the wall map with a layer
+    voting 0.4 everywhere unknown, fused with the given sample ``agreement``."""
+    occ = wall_map()
+    layer = PredictedLayer()
+    key = occ.crop_first_key(np.zeros(2), WINDOW_SHAPE)
+    vote = np.full(WINDOW_SHAPE, 0.4, np.float32)
+    agree = None if agreement is None else np.full(WINDOW_SHAPE, agreement, np.float32)
+    layer.fuse(vote, key, occ, agree)
+    seed_ompl(0)
+    plan = make_method("oracle", settings=settings).plan(occ, np.zeros(3), layer)
+    assert plan.candidates
+    return np.array([c.utility for c in plan.candidates])
+
+
+def test_the_agreement_gain_counts_a_split_vote_as_unknown_and_an_agreed_one_as_the_vote():
+    default = _candidate_utilities({}, None)
+    agreed = _candidate_utilities({"agreement_gain": True}, 1.0)
+    split = _candidate_utilities({"agreement_gain": True}, 0.0)
+    np.testing.assert_allclose(agreed, default, rtol=1e-6)
+    # a split vote gains 1 per predicted voxel instead of 0.6 (unpredicted ones count 1 in both)
+    assert 1.1 * default.sum() < split.sum() < default.sum() / 0.6
+
+
+def test_the_layer_window_gives_agreement_only_where_something_is_predicted():
+    occ = wall_map()
+    layer = PredictedLayer()
+    key = occ.crop_first_key(np.zeros(2), WINDOW_SHAPE)
+    layer.fuse(np.full(WINDOW_SHAPE, 0.9, np.float32), key, occ)
+    prob = layer.window(key, WINDOW_SHAPE)
+    agree = layer.window(key, WINDOW_SHAPE, agreement=True)
+    assert np.array_equal(np.isnan(prob), np.isnan(agree))
+    assert np.allclose(agree[np.isfinite(agree)], 0.8)  # |2 p - 1|
+
+
+def test_a_frontier_onto_a_small_predicted_pocket_ranks_lower():
+    from scenesense_explore.planners.frontiers import Frontier
+    from scenesense_explore.planners.predictive import pocket_factors
+
+    open_columns = np.zeros((40, 40), bool)
+    open_columns[:, 20:] = True  # a large unobserved region
+    open_columns[5:8, 5:8] = True  # a closed pocket of 3 x 3 columns (0.09 m²)
+    big = Frontier(np.array([[10, 19], [11, 19]]), np.zeros(2))
+    pocket = Frontier(np.array([[6, 4]]), np.zeros(2))
+    assert pocket_factors([big, pocket], open_columns, 0.1, 1.0) == pytest.approx([1.0, 0.09])
+    # wired into the planner: a huge pocket area scales every utility down
+    default = _candidate_utilities({}, None)
+    scaled = _candidate_utilities({"dead_end_m2": 1e6}, None)
+    assert len(scaled) == len(default) and scaled.sum() < 1e-3 * default.sum()
+    with pytest.raises(ValueError, match="dead_end_m2"):
+        make_method("oracle", settings={"dead_end_m2": -1.0})

@@ -169,19 +169,23 @@ class PredictedLayer:
         out[inside] = self.probability[sel[:, 0], sel[:, 1], sel[:, 2]]
         return out
 
-    def window(self, first_key: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
-        """Predicted probability of keys first_key .. first_key + shape (NaN: none)."""
+    def window(
+        self, first_key: np.ndarray, shape: tuple[int, int, int], agreement: bool = False
+    ) -> np.ndarray:
+        """Predicted probability of keys first_key .. first_key + shape (NaN: none), or with
+        ``agreement`` how unanimous the samples behind it were (NaN: none)."""
         out = np.full(shape, np.nan, np.float32)
         if not self.probability.size:
             return out
+        values = self.agreement if agreement else self.probability
         first_key = np.asarray(first_key, np.int64).reshape(3)
         lo = np.maximum(first_key, self.lo)
         hi = np.minimum(first_key + np.array(shape), self.lo + np.array(self.shape))
         if np.any(hi <= lo):
             return out
-        out[_slices(lo - first_key, hi - first_key)] = self.probability[
-            _slices(lo - self.lo, hi - self.lo)
-        ]
+        source = _slices(lo - self.lo, hi - self.lo)
+        held = np.isfinite(self.probability[source])
+        out[_slices(lo - first_key, hi - first_key)] = np.where(held, values[source], np.nan)
         return out
 
     def costmap(self, z_min: float, z_max: float) -> Costmap2D:

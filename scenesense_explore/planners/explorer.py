@@ -216,6 +216,11 @@ class FrontierExplorer:
         the frontier's centre to look for one (none here: viewpoints stay in known space)."""
         return None, ()
 
+    def reweigh(self, frontiers: list[Frontier]) -> list[Frontier]:
+        """The scored frontiers, best utility first, after any change to their utilities
+        (none here)."""
+        return frontiers
+
     def plan(self, occ_map: OccupancyMap, pose: np.ndarray, prior: Any = None) -> Plan:
         """One planning cycle: frontiers, escape if inside the margin, goal choice, OMPL path,
         path check. ``prior`` (a predicted layer) is not used by this planner."""
@@ -249,6 +254,7 @@ class FrontierExplorer:
             *self.gain_inputs(),
             *self.beyond_inputs(),
         )
+        scored = self.reweigh(scored)
         if cfg.goal_rule == "nearest":
             scored.sort(key=lambda f: f.cost)
         elif cfg.goal_rule == "tour":

@@ -8,8 +8,11 @@ length, integrated along each motion. Observed occupied space is always a hard o
 path through predicted-free space is checked again as the map observes it, so a wrong
 prediction costs a replan, never a collision. Unknown space no prediction covers follows the
 base ``policy``. The frontier gain counts the unknown volume predicted free (each voxel
-weighted by the share of samples that call it free), and views stop at predicted walls as
-at observed ones.
+weighted by the share of samples that call it free, or with ``agreement_gain`` trusted as far
+as the samples agree), and views stop at predicted walls as at observed ones. With
+``dead_end_m2``, a frontier whose unobserved side is a pocket the layer predicts closed
+(predicted walls and observed space all round, smaller than that area) ranks lower in
+proportion to the pocket's area: the MapEx idea of predicted dead ends, on the band's columns.
 
 With ``beyond_m``, a frontier's viewpoint may lie past it, in unknown space predicted free
 (every voxel of the body band predicted, none with a vote above ``beyond_vote``): the robot
@@ -27,9 +30,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy import ndimage
 
 from scenesense_explore.mapping import OCCUPIED, UNKNOWN, OccupancyMap, PredictedLayer
 from scenesense_explore.planners.explorer import ExplorerConfig, FrontierExplorer
+from scenesense_explore.planners.frontiers import Frontier
 from scenesense_explore.planners.interface import Plan
 from scenesense_explore.planners.ompl_planner import OmplConfig, SoftCost
 
@@ -46,6 +51,12 @@ class PredictiveConfig(ExplorerConfig):
     soft_weight: float = 2.0
     hard_vote: float = 0.75
     predicted_gain: bool = True
+    # a predicted voxel gains 1 - agreement * p instead of 1 - p: a split vote counts as
+    # unknown, only an agreed prediction of occupied space as nothing to see
+    agreement_gain: bool = False
+    # m²: a frontier opening onto a predicted-closed pocket smaller than this has its utility
+    # scaled by the pocket's share of it (0: off)
+    dead_end_m2: float = 0.0
     beyond_m: tuple[float, ...] = ()  # distances past a frontier's centre tried for viewpoints
     beyond_vote: float = 0.25  # a viewpoint past a frontier: no band voxel voted above this
     ompl: OmplConfig = field(default_factory=lambda: SOFT_PLANNER)
@@ -63,6 +74,8 @@ class PredictiveConfig(ExplorerConfig):
             raise ValueError("beyond_m distances must be > 0 metres")
         if not 0.0 <= self.beyond_vote < self.hard_vote:
             raise ValueError("beyond_vote must be in [0, hard_vote)")
+        if self.dead_end_m2 < 0:
+            raise ValueError("dead_end_m2 must be >= 0 square metres")
 
 
 class PredictiveExplorer(FrontierExplorer):
@@ -122,11 +135,31 @@ class PredictiveExplorer(FrontierExplorer):
         if pred is None or not self.config.predicted_gain:
             return None, None
         unknown = self.grid.states == UNKNOWN
-        free_share = np.where(np.isfinite(pred), 1.0 - np.nan_to_num(pred), 1.0)
-        gain = np.where(unknown, free_share, 0.0).sum(axis=2)
-        body = pred[:, :, : self.band.shape[2]]
-        walls = (np.nan_to_num(body, nan=0.0) >= 0.5).any(axis=2)
-        return gain, (self.grid.states == OCCUPIED).any(axis=2) | walls
+        trust = np.isfinite(pred).astype(np.float32)
+        if self.config.agreement_gain:
+            grid = self.grid
+            trust *= np.nan_to_num(self.prior.window(grid.key_lo, pred.shape, agreement=True))
+        gain = np.where(unknown, 1.0 - trust * np.nan_to_num(pred), 0.0).sum(axis=2)
+        return gain, (self.grid.states == OCCUPIED).any(axis=2) | self.predicted_walls()
+
+    def predicted_walls(self) -> np.ndarray:
+        """Columns with a body-band voxel predicted occupied more likely than not."""
+        body = self._pred[:, :, : self.band.shape[2]]
+        return (np.nan_to_num(body, nan=0.0) >= 0.5).any(axis=2)
+
+    def reweigh(self, frontiers: list[Frontier]) -> list[Frontier]:
+        area = self.config.dead_end_m2
+        if self._pred is None or area <= 0 or not frontiers:
+            return frontiers
+        factors = pocket_factors(
+            frontiers,
+            (self.band == UNKNOWN).all(axis=2) & ~self.predicted_walls(),
+            self.grid.voxel_size,
+            area,
+        )
+        for frontier, factor in zip(frontiers, factors, strict=True):
+            frontier.utility *= factor
+        return sorted(frontiers, key=lambda f: -f.utility)
 
     def beyond_inputs(self) -> tuple[np.ndarray | None, tuple[float, ...]]:
         pred = self._pred
@@ -138,3 +171,23 @@ class PredictiveExplorer(FrontierExplorer):
             np.nan_to_num(body).max(axis=2) <= self.config.beyond_vote
         )
         return unknown & confident, self.config.beyond_m
+
+
+def pocket_factors(
+    frontiers: list[Frontier], open_columns: np.ndarray, voxel_size: float, area_m2: float
+) -> list[float]:
+    """Per frontier, min(1, area of the open columns next to it / ``area_m2``): the open
+    columns (unobserved, not predicted walls; (nx, ny) bool) form 8-connected pockets, and a
+    frontier opens onto those that touch its cells or their neighbours."""
+    labels, _ = ndimage.label(open_columns, structure=np.ones((3, 3)))
+    sizes = np.bincount(labels.ravel()) * voxel_size**2
+    sizes[0] = 0.0
+    nx, ny = open_columns.shape
+    offsets = np.array([(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)])
+    factors = []
+    for f in frontiers:
+        around = (f.cells[:, None, :] + offsets[None]).reshape(-1, 2)
+        inside = (around >= 0).all(axis=1) & (around[:, 0] < nx) & (around[:, 1] < ny)
+        touched = np.unique(labels[around[inside, 0], around[inside, 1]])
+        factors.append(min(1.0, float(sizes[touched].sum()) / area_m2))
+    return factors
