@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from scenesense_explore.env.robot import Robot, RobotConfig
 from scenesense_explore.houses import Box, House, boxes_to_mesh, voxelize_boxes
-from scenesense_explore.planners.follower import FollowerConfig, PathFollower
+from scenesense_explore.planners.follower import FollowerConfig, PathFollower, distance_to_polyline
 
 MARGIN = 0.08  # m: the planner's safety margin around the robot's body
 CONTROL_S = 0.1  # s between commands, as in the episode runner
@@ -325,3 +325,10 @@ def test_a_loop_within_the_lookahead_is_driven_not_cut(robot):
     assert longest_stop(run.speeds) < STOP_S - 1e-9
     assert run.done
     assert run.worst <= MARGIN
+
+
+def test_distance_to_polyline():
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    points = np.array([[0.5, 0.2], [2.0, 0.5], [-1.0, 0.0], [1.0, 2.0]])
+    np.testing.assert_allclose(distance_to_polyline(points, path), [0.2, 1.0, 1.0, 1.0])
+    np.testing.assert_allclose(distance_to_polyline(points[:1], path[:1]), [np.hypot(0.5, 0.2)])

@@ -400,3 +400,35 @@ def test_the_robot_plans_from_the_path_it_follows_not_from_inside_the_margin(clo
     np.testing.assert_allclose(runner.anchor_pose(), pose)
     runner.drop("arrived")
     np.testing.assert_allclose(runner.anchor_pose(), pose)
+
+
+def _house_29_corner(recheck_reach_m: float | None) -> dict:
+    """The first 15 s of optimistic on house 29, seed 0, in the receding horizon (fixed 0.1 s
+    planning), in a fresh process (OMPL takes its seed only there): its path through unknown
+    space turns round a box corner that the camera sees at 13.7 s; the next cycle is due at
+    14.2 s."""
+    code = f"""
+import json
+from scenesense_explore.runners import EpisodeConfig, LatencyModel, LoopConfig, run_episode
+config = EpisodeConfig(
+    seed=0,
+    method="optimistic",
+    planner_settings={{"ompl": {{"planner": "BITstar", "iterations": 1000}}}},
+    loop=LoopConfig(kind="receding_horizon", recheck_reach_m={recheck_reach_m!r}),
+    latency=LatencyModel("fixed", 0.1),
+    time_limit_s=15.0,
+)
+print(json.dumps(run_episode(29, config).metrics, default=str))
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+def test_a_path_is_checked_again_as_soon_as_an_obstacle_is_seen_near_it():
+    late = _house_29_corner(None)  # checked at the cycles only: the robot touches the box
+    assert late["collisions"] >= 1 and late["obstacle_rechecks"] == 0
+    at_once = _house_29_corner(0.1)
+    assert at_once["collisions"] == 0 and at_once["min_clearance_m"] > 0.05
+    assert at_once["blocked_on_sight"] >= 1
+    with pytest.raises(ValueError, match="recheck_reach_m"):
+        LoopConfig(recheck_reach_m=-0.1)

@@ -7,6 +7,7 @@ from scenesense_explore.planners.explorer import GOAL_RULES, ExplorerConfig, Fro
 from scenesense_explore.planners.follower import (
     FollowerConfig,
     PathFollower,
+    distance_to_polyline,
     heading_error,
     polyline_length,
     polyline_prefix,
@@ -57,6 +58,7 @@ __all__ = [
     "PredictiveConfig",
     "PredictiveExplorer",
     "SoftCost",
+    "distance_to_polyline",
     "heading_error",
     "make_method",
     "make_planner",

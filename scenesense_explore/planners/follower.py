@@ -470,6 +470,17 @@ def _towards(value: float, goal: float, step: float) -> float:
     return value + min(max(goal - value, -step), step)
 
 
+def distance_to_polyline(points: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Planar distance (m) from each of ``points`` (N, 2) to the polyline ``path`` (M, 2)."""
+    if len(path) < 2:
+        return np.hypot(*(points - path[:1]).T)
+    a, d = path[:-1], np.diff(path, axis=0)
+    length2 = np.maximum((d * d).sum(1), 1e-12)
+    t = np.clip(((points[:, None, :] - a) * d).sum(-1) / length2, 0.0, 1.0)
+    foot = a + t[..., None] * d
+    return np.hypot(*np.moveaxis(foot - points[:, None, :], -1, 0)).min(axis=1)
+
+
 def polyline_length(path: np.ndarray) -> float:
     """Length (m) of a polyline."""
     return float(np.hypot(*np.diff(path, axis=0).T).sum())

@@ -15,6 +15,10 @@ method is compared in the same loop:
   it turns in place to look: at a goal the planner asks it to look at, and (by default) at
   its goal's point on arrival. While it follows a path it plans from the point of that path
   nearest it, not from a pose that may lie inside the planner's safety margin.
+
+In both loops a scan that newly observes an obstacle near the rest of the path has the path
+checked again at once (``recheck_reach_m``), so a path through space the robot had not seen
+is dropped when the camera sees what blocks it, not up to a cycle later.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ import numpy as np
 from scenesense_explore.env import SceneSenseExploreEnv
 from scenesense_explore.env.robot import RobotConfig, collision_boxes
 from scenesense_explore.houses import House
-from scenesense_explore.mapping import UNKNOWN, Costmap2D, MapConfig, PredictedLayer
+from scenesense_explore.mapping import OCCUPIED, UNKNOWN, Costmap2D, MapConfig, PredictedLayer
 from scenesense_explore.metrics import EpisodeRecorder
 from scenesense_explore.planners import (
     METHODS,
@@ -39,6 +43,7 @@ from scenesense_explore.planners import (
     PathFollower,
     Plan,
     Planner,
+    distance_to_polyline,
     heading_error,
     make_method,
     polyline_length,
@@ -91,6 +96,10 @@ class LoopConfig:
     join_turn_share: float = 0.8  # of the follower's top turn rate, on the joining circle
     join_points_m: tuple[float, ...] = (0.3, 0.6, 1.0, 1.5, 2.0)  # along the new path
     join_max_turn_deg: float = 90.0  # the sharpest corner allowed where the join meets the path
+    # check the path again at once when a scan newly observes an obstacle within this far (m)
+    # of the robot's body along the rest of it, not at the next cycle or check (a path through
+    # unknown space met a corner the camera saw 0.6 s before the next cycle); None: off
+    recheck_reach_m: float | None = 0.1
 
     def __post_init__(self) -> None:
         if self.kind not in LOOPS:
@@ -99,6 +108,8 @@ class LoopConfig:
             raise ValueError("loop periods must be > 0 seconds")
         if self.switch_margin < 0:
             raise ValueError("switch_margin must be >= 0")
+        if self.recheck_reach_m is not None and self.recheck_reach_m < 0:
+            raise ValueError("recheck_reach_m must be >= 0 metres (or None: off)")
 
 
 @dataclass(frozen=True)
@@ -237,6 +248,9 @@ class EpisodeRunner:
         # points of the followed path over columns the predicted layer held when it was adopted
         self.relied_on: np.ndarray = np.zeros((0, 2))
         self.wrong_prediction_replans = 0
+        self.obstacle_rechecks = 0  # path checks made at once for a newly seen obstacle
+        self.blocked_on_sight = 0  # of those, the ones that found the path blocked
+        self.obstacle_news = False  # the last scan saw a new obstacle near the path
         self._costmap: tuple[int, Costmap2D] | None = None  # (layer version, band costmap)
         prediction = config.prediction_config()
         if prediction is not None:
@@ -273,6 +287,7 @@ class EpisodeRunner:
             centers = [pose[:2], *self.candidate_faces]
             self.worker.step(env.map, env.sim_time, centers)
         self.rec.step(self.info, env.robot.speed, waiting, spinning)
+        self.obstacle_news = self.obstacle_near_path()
         if self.follower is not None:
             self.max_deviation = max(self.max_deviation, self.follower.deviation(pose[:2]))
         if self.on_step is not None:
@@ -282,6 +297,39 @@ class EpisodeRunner:
             self.bar.set_postfix(coverage=f"{self.info['coverage']:.0%}", refresh=False)
             self.bar.update(0)
         self.done = terminated or truncated
+
+    def obstacle_near_path(self) -> bool:
+        """Whether the last scan newly observed an occupied voxel, in the robot's body band,
+        within the robot's radius, the follower's margin and ``recheck_reach_m`` of the part of
+        the path still to drive."""
+        reach = self.cfg.loop.recheck_reach_m
+        if reach is None or self.follower is None or self.current.status == "escape":
+            return False
+        keys = self.env.last_scan.new_keys
+        if not len(keys):
+            return False
+        occ_map, robot = self.env.map, self.robot
+        v = occ_map.voxel_size
+        keys = keys[occ_map.state_of_keys(keys) == OCCUPIED]
+        z = (keys[:, 2] + 0.5) * v
+        keys = keys[(z >= robot.clearance) & (z <= robot.clearance + robot.height)]
+        if not len(keys):
+            return False
+        rest = self.follower.rest(self.env.robot.pose[:2])
+        near = robot.radius + self.cfg.follower.max_deviation + reach + v / 2
+        return bool((distance_to_polyline((keys[:, :2] + 0.5) * v, rest) <= near).any())
+
+    def recheck(self) -> bool:
+        """A newly seen obstacle lies near the path: check it now; True if it was blocked
+        (then its clear part is kept, or it is dropped, as at a cycle)."""
+        self.obstacle_news = False
+        if self.current is None or self.current.status == "escape":
+            return False
+        self.obstacle_rechecks += 1
+        if self.path_still_valid():
+            return False
+        self.blocked_on_sight += 1
+        return True
 
     def spin(self) -> None:
         """Turn a full circle in place to see around the start (not counted as a stop)."""
@@ -523,6 +571,9 @@ class EpisodeRunner:
         while not self.done and self.end_reason is None:
             if self.wait_if_idle():
                 continue
+            if self.obstacle_news and self.recheck():
+                self.leave_blocked_path()
+                self.next_cycle_s = min(self.next_cycle_s, self.env.sim_time)
             if self.pending is not None and self.env.sim_time >= self.pending.ready_s - _EPS:
                 self._receive(self.pending)
             elif self.pending is None and self._cycle_due():
@@ -544,10 +595,7 @@ class EpisodeRunner:
         now = self.env.sim_time
         t0 = time.perf_counter()
         if self.current is not None and not self.path_still_valid():
-            if not self.keep_clear_part():
-                self.drop("path_invalid")
-            self.reason = "path_invalid"
-            self.next_plan = self._next_record = None
+            self.leave_blocked_path()
         pose = self.anchor_pose()
         arrival = self._arrival_pose()
         plan = self.plan_from(pose if arrival is None else arrival)
@@ -566,6 +614,14 @@ class EpisodeRunner:
         self.last_request_s = now
         self.reason = "period"
         self.show_frontiers(plan)
+
+    def leave_blocked_path(self) -> None:
+        """The current path became blocked: keep its clear first part or drop it, and plan
+        again for that reason."""
+        if not self.keep_clear_part():
+            self.drop("path_invalid")
+        self.reason = "path_invalid"
+        self.next_plan = self._next_record = None
 
     def keep_clear_part(self) -> bool:
         """The current path became blocked: keep driving its clear first part while the new
@@ -736,7 +792,12 @@ class EpisodeRunner:
                 continue
             self.advance(linear, angular)
             since_check += self.dt
-            if since_check >= self.cfg.loop.check_period_s - _EPS and not self.done:
+            if self.done:
+                continue
+            if self.obstacle_news and self.recheck():
+                since_check = 0.0
+                self.drop("path_invalid")
+            elif since_check >= self.cfg.loop.check_period_s - _EPS:
                 since_check = 0.0
                 self._check_while_driving()
 
@@ -800,6 +861,10 @@ class EpisodeRunner:
                 "end_reason": self.end_reason,
                 "end_detail": self._end_detail(),
                 "max_path_deviation_m": self.max_deviation,
+                # path checks made at once for an obstacle seen near the path, and how many of
+                # them found it blocked (uncharged: a few milliseconds of fcl each)
+                "obstacle_rechecks": self.obstacle_rechecks,
+                "blocked_on_sight": self.blocked_on_sight,
                 # standing still while planning or prediction is in flight, per sim second
                 "waiting_share": metrics["pause_time_s"] / max(metrics["sim_time_s"], _EPS),
                 **self._prediction_figures(),
