@@ -13,6 +13,8 @@ as the samples agree), and views stop at predicted walls as at observed ones. Wi
 ``dead_end_m2``, a frontier whose unobserved side is a pocket the layer predicts closed
 (predicted walls and observed space all round, smaller than that area) ranks lower in
 proportion to the pocket's area: the MapEx idea of predicted dead ends, on the band's columns.
+Both were judged on validation houses and left off (neither shortened exploration:
+``experiments/results/gain_validation/``).
 
 With ``beyond_m``, a frontier's viewpoint may lie past it, in unknown space predicted free
 (every voxel of the body band predicted, none with a vote above ``beyond_vote``): the robot
