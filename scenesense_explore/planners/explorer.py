@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,6 +22,7 @@ from scenesense_explore.planners.collision import (
 from scenesense_explore.planners.frontiers import (
     Frontier,
     cluster_frontiers,
+    clusters,
     frontier_mask,
     score_frontiers,
 )
@@ -30,6 +31,7 @@ from scenesense_explore.planners.ompl_planner import OmplConfig, SoftCost, plan_
 from scenesense_explore.planners.tour import MAX_TOUR, tour_first
 
 GOAL_RULES = ("utility", "nearest", "tour")
+VIEWPOINT_RULES = ("in_sight", "nearest")
 
 
 @dataclass(frozen=True)
@@ -44,6 +46,12 @@ class ExplorerConfig:
     (as FUEL orders its frontiers: finish what is near before leaving it). On validation
     houses the tour was slower for every method (``experiments/results/tour_validation/``),
     so ``utility`` is the default.
+
+    A frontier's viewpoint is the reachable collision-free column nearest its centroid:
+    ``in_sight`` takes the nearest that sees the frontier's middle cell past every observed
+    obstacle (within sensor range, else as ``nearest``), so that it is not behind a wall.
+    A frontier still open once its viewpoint is reached and faced is given up; it is tried
+    again once a viewpoint ``retry_nearer_m`` nearer to it is reachable (``inf``: never).
     """
 
     policy: str = "conservative"
@@ -59,6 +67,8 @@ class ExplorerConfig:
     min_frontier_cells: int = 5
     goals_to_try: int = 4
     look_radius: float = 0.3  # a goal this close is looked at by turning in place
+    viewpoint_rule: str = "in_sight"
+    retry_nearer_m: float = 0.5
     tour_size: int = 6  # frontiers the ``tour`` goal rule orders
     ompl: OmplConfig = field(default_factory=OmplConfig)
 
@@ -67,6 +77,12 @@ class ExplorerConfig:
             raise ValueError(f"policy must be one of {POLICIES}, got {self.policy!r}")
         if self.goal_rule not in GOAL_RULES:
             raise ValueError(f"goal_rule must be one of {GOAL_RULES}, got {self.goal_rule!r}")
+        if self.viewpoint_rule not in VIEWPOINT_RULES:
+            raise ValueError(
+                f"viewpoint_rule must be one of {VIEWPOINT_RULES}, got {self.viewpoint_rule!r}"
+            )
+        if not self.retry_nearer_m > 0:
+            raise ValueError(f"retry_nearer_m must be > 0 (inf: never), got {self.retry_nearer_m}")
         if not 2 <= self.tour_size <= MAX_TOUR:
             raise ValueError(f"tour_size must be in [2, {MAX_TOUR}], got {self.tour_size}")
 
@@ -81,7 +97,7 @@ class FrontierExplorer:
     def __init__(self, config: ExplorerConfig | None = None) -> None:
         self.config = config or ExplorerConfig()
         self._swept: set[tuple[int, int]] = set()
-        self._blacklist: set[tuple[int, int]] = set()  # frontier columns given up on
+        self._given_up: dict[tuple[int, int], float] = {}  # column -> stand-off (m)
         self.checker: FclCollisionChecker | None = None
         self.grid: BandGrid | None = None
         self._version: tuple | None = None
@@ -98,13 +114,15 @@ class FrontierExplorer:
         self._swept.update(zip(i[inside].tolist(), j[inside].tolist(), strict=True))
 
     def give_up(self, frontier: Frontier) -> None:
-        """Never target these frontier columns again (their viewpoint was reached and they
-        stayed open: the camera cannot resolve them from where the robot can stand)."""
-        keys = frontier.cells + frontier.key_lo
-        self._blacklist.update((int(i), int(j)) for i, j in keys)
+        """Stop targeting these frontier columns (their viewpoint was reached and they stayed
+        open: the camera cannot resolve them from there) until a viewpoint at least
+        ``retry_nearer_m`` nearer to them than this one becomes reachable."""
+        standoff = float(np.hypot(*(frontier.viewpoint - frontier.centroid)))
+        for i, j in (frontier.cells + frontier.key_lo).tolist():
+            self._given_up[i, j] = min(standoff, self._given_up.get((i, j), np.inf))
 
     @staticmethod
-    def _mask(keys: set[tuple[int, int]], grid: BandGrid) -> np.ndarray:
+    def _mask(keys: Collection[tuple[int, int]], grid: BandGrid) -> np.ndarray:
         mask = np.zeros(grid.states.shape[:2], dtype=bool)
         if keys:
             idx = np.array(list(keys)) - grid.key_lo[:2]
@@ -115,7 +133,20 @@ class FrontierExplorer:
     @property
     def ignored(self) -> np.ndarray:
         """The given-up frontier columns, on the current grid (they change no obstacle)."""
-        return self._mask(self._blacklist, self.grid)
+        return self._mask(self._given_up, self.grid)
+
+    def retries(self) -> list[Frontier]:
+        """Clusters of still-open given-up columns, each to be targeted again only from a
+        viewpoint nearer than ``retry_within`` to its centroid (none if never retried)."""
+        if np.isinf(self.config.retry_nearer_m):
+            return []
+        mask = frontier_mask(self.band, self.swept) & self.ignored
+        retries = clusters(self.grid, mask, self.config.min_frontier_cells)
+        for f in retries:
+            keys = (f.cells + f.key_lo).tolist()
+            standoff = float(np.median([self._given_up[i, j] for i, j in keys]))
+            f.retry_within = standoff - self.config.retry_nearer_m
+        return [f for f in retries if f.retry_within > 0]
 
     def update_checker(self, occ_map: OccupancyMap) -> FclCollisionChecker:
         """Rebuild the band grid and the fcl obstacles from the current map; reused while
@@ -182,7 +213,7 @@ class FrontierExplorer:
         """True while at least a fifth of the frontier's cells are still frontier in the
         map."""
         self.update_checker(occ_map)
-        mask = frontier_mask(self.band, self.swept) & ~self.ignored
+        mask = frontier_mask(self.band, self.swept)
         idx = frontier.cells + (frontier.key_lo - self.grid.key_lo[:2])
         ok = np.all((idx >= 0) & (idx < mask.shape), axis=1)
         return mask[idx[ok, 0], idx[ok, 1]].sum() >= 0.2 * len(idx)
@@ -231,6 +262,7 @@ class FrontierExplorer:
         frontiers = cluster_frontiers(
             self.grid, self.band, cfg.min_frontier_cells, self.swept, self.ignored
         )
+        frontiers += self.retries()
         overlays = {"frontiers": np.array([f.centroid for f in frontiers]).reshape(-1, 2)}
         xy = np.asarray(pose[:2], float)
         if not frontiers:
@@ -253,8 +285,11 @@ class FrontierExplorer:
             cfg.turn_cost,
             *self.gain_inputs(),
             *self.beyond_inputs(),
+            in_sight=cfg.viewpoint_rule == "in_sight",
         )
-        scored = self.reweigh(scored)
+        scored = self.reweigh([f for f in scored if f.retry_allowed])
+        if not scored and all(f.retry_within is not None for f in frontiers):
+            return self._done(Plan("no_frontiers", overlays=overlays), t0)
         if cfg.goal_rule == "nearest":
             scored.sort(key=lambda f: f.cost)
         elif cfg.goal_rule == "tour":

@@ -33,6 +33,7 @@ class Frontier:
     cost: float = np.inf  # metres of grid path from the robot
     utility: float = 0.0
     face: np.ndarray | None = None  # (2,) what to look at from the viewpoint (None: centroid)
+    retry_within: float | None = None  # given up before: only targeted from this near (m)
 
     @property
     def face_point(self) -> np.ndarray:
@@ -41,6 +42,16 @@ class Frontier:
     @property
     def size(self) -> int:
         return len(self.cells)
+
+    @property
+    def retry_allowed(self) -> bool:
+        """A frontier given up before may be targeted only from a viewpoint nearer to its
+        centroid than ``retry_within``."""
+        if self.retry_within is None:
+            return True
+        return self.viewpoint is not None and (
+            float(np.hypot(*(self.viewpoint - self.centroid))) < self.retry_within
+        )
 
 
 def frontier_mask(band: np.ndarray, swept: np.ndarray | None = None) -> np.ndarray:
@@ -68,7 +79,13 @@ def cluster_frontiers(
     mask = frontier_mask(band, swept)
     if ignored is not None:
         mask &= ~ignored
-    labels, count = ndimage.label(mask, structure=np.ones((3, 3)))
+    return clusters(grid, mask, min_size)
+
+
+def clusters(grid: BandGrid, mask: np.ndarray, min_size: int) -> list[Frontier]:
+    """The 8-connected clusters of ``mask`` columns with at least ``min_size`` of them, as
+    frontiers, largest first."""
+    labels, _ = ndimage.label(mask, structure=np.ones((3, 3)))
     out = []
     for lab, where in enumerate(ndimage.find_objects(labels), start=1):
         if where is None:
@@ -195,6 +212,7 @@ def score_frontiers(
     view_blocked: np.ndarray | None = None,
     beyond: np.ndarray | None = None,
     beyond_m: tuple[float, ...] = (),
+    in_sight: bool = True,
 ) -> list[Frontier]:
     """Fill viewpoint, gain, cost and utility = gain * exp(-(cost + turn) / length_scale) in
     place, where turn is ``turn_cost`` metres per radian the robot must turn from
@@ -207,7 +225,9 @@ def score_frontiers(
     (space predicted free with confidence): at each distance of ``beyond_m`` from the
     centroid, in 8 headings, such a reachable column competes with the viewpoint at the
     frontier's edge, and if it is worth more the frontier's viewpoint moves there, looking
-    on away from the frontier. Returns the frontiers with a reachable viewpoint, best
+    on away from the frontier. A viewpoint is the reachable column nearest the frontier's
+    centroid that ``is_free``, and with ``in_sight`` one that sees the frontier's middle cell
+    if any does within sensor range. Returns the frontiers with a reachable viewpoint, best
     utility first."""
     v = grid.voxel_size
     dist = path_lengths(nav, grid.column_index(robot_xy), v)
@@ -232,18 +252,71 @@ def score_frontiers(
     deeper = reach & beyond if beyond is not None and len(beyond_m) else None
     scored = []
     for f in frontiers:
-        c = grid.column_index(f.centroid)
-        order = np.argsort(np.hypot(cells[:, 0] - c[0], cells[:, 1] - c[1]))[:25]
-        for i, j in cells[order]:
-            xy = grid.column_center(np.array([i, j]))
-            if is_free is None or is_free(xy[0], xy[1]):
-                score(f, int(i), int(j))
-                if deeper is not None:
-                    _move_beyond(f, deeper, beyond_m, score, is_free)
-                scored.append(f)
-                break
+        at = _viewpoint_column(f, cells, blocked, score.max_cells, grid, is_free, in_sight)
+        if at is None:
+            continue
+        score(f, *at)
+        if deeper is not None:
+            _move_beyond(f, deeper, beyond_m, score, is_free)
+        scored.append(f)
     scored.sort(key=lambda f: -f.utility)
     return scored
+
+
+_VIEWPOINT_TRIES = 25  # nearest reachable columns tried when none sees the frontier
+
+
+@numba.njit(cache=True)
+def _first_in_sight(blocked, ti, tj, cells, start):  # pragma: no cover - numba
+    """Index (from ``start``) of the first of ``cells`` with a straight line to column (ti,
+    tj) that crosses no blocked column; -1 if none has."""
+    for n in range(start, len(cells)):
+        i0, j0 = cells[n, 0], cells[n, 1]
+        steps = 2 * max(abs(ti - i0), abs(tj - j0))
+        clear = True
+        for s in range(1, steps):
+            t = s / steps
+            i = int(np.floor(i0 + 0.5 + (ti - i0) * t))
+            j = int(np.floor(j0 + 0.5 + (tj - j0) * t))
+            if blocked[i, j]:
+                clear = False
+                break
+        if clear:
+            return n
+    return -1
+
+
+def _viewpoint_column(
+    f: Frontier,
+    cells: np.ndarray,
+    blocked: np.ndarray,
+    max_cells: int,
+    grid: BandGrid,
+    is_free,
+    in_sight: bool,
+) -> tuple[int, int] | None:
+    """The frontier's viewpoint: the collision-free reachable column nearest its centroid
+    that sees its middle cell (no observed obstacle on the straight line between) within
+    sensor range (with ``in_sight``); if none does, the nearest collision-free one of the few
+    nearest (None if none). Nearest alone can put the viewpoint behind a wall."""
+    c = grid.column_index(f.centroid)
+    ti, tj = f.cells[np.argmin(np.hypot(*(f.cells - c).T))].tolist()
+    d = np.hypot(cells[:, 0] - c[0], cells[:, 1] - c[1])
+    order = np.argsort(d)
+
+    def free(i: int, j: int) -> bool:
+        return is_free is None or bool(is_free(*grid.column_center(np.array([i, j]))))
+
+    near = cells[order[d[order] <= max_cells]] if in_sight else cells[:0]
+    n = _first_in_sight(blocked, ti, tj, near, 0)
+    while n >= 0:
+        if free(*near[n]):
+            return int(near[n, 0]), int(near[n, 1])
+        n = _first_in_sight(blocked, ti, tj, near, n + 1)
+    for i, j in cells[order[:_VIEWPOINT_TRIES]].tolist():
+        if free(i, j):
+            return i, j
+    return None
 
 
 def _move_beyond(
