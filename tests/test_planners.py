@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from scenesense_explore.mapping import FREE, OCCUPIED, UNKNOWN
 from scenesense_explore.planners import PLANNERS, FclCollisionChecker, OmplConfig, plan_path
 from scenesense_explore.planners.collision import BandGrid, obstacle_voxels
-from scenesense_explore.planners.explorer import ExplorerConfig
+from scenesense_explore.planners.explorer import ExplorerConfig, FrontierExplorer
 from scenesense_explore.planners.frontiers import cluster_frontiers, frontier_mask, score_frontiers
 from scenesense_explore.planners.tour import open_tour, tour_first
 
@@ -162,6 +162,85 @@ def test_a_viewpoint_moves_past_its_frontier_only_into_columns_marked_beyond():
         cluster_frontiers(grid, states, 3), np.zeros((40, 20), bool)
     )  # nothing may hold a viewpoint past the frontier
     assert np.array_equal(same.viewpoint, edge.viewpoint) and same.utility == edge.utility
+
+
+def _room_behind_a_wall():
+    """A corridor (y 2-3 m) walled off from a room below it (y 0-1.9 m) except through a
+    door at x 0.2-1.0 m; in the room a patch seen earlier (x 2-3.1 m, y 0.8-1.7 m), a
+    frontier all round. Navigable: the corridor and the door."""
+    states = np.full((40, 30, 3), UNKNOWN, np.int8)
+    states[:, 20:] = FREE
+    states[10:, 19] = OCCUPIED  # the wall, door at x columns 2-9
+    states[2:10, 15:20] = FREE  # the door and a step into the room
+    states[20:31, 8:17] = FREE  # the patch
+    nav = np.zeros((40, 30), bool)
+    nav[:, 21:29] = True
+    nav[3:9, 15:21] = True
+    return grid_from(states), states, nav
+
+
+def _line_is_clear(grid, states, a, b):
+    blocked = (states == OCCUPIED).any(axis=2)
+    for t in np.linspace(0.0, 1.0, 200):
+        i, j = grid.column_index(a + t * (b - a))
+        if blocked[i, j]:
+            return False
+    return True
+
+
+@pytest.mark.parametrize("in_sight", [True, False])
+def test_a_viewpoint_sees_its_frontier_rather_than_stand_behind_a_wall(in_sight):
+    grid, states, nav = _room_behind_a_wall()
+    robot = grid.column_center(np.array([5, 25]))
+    frontiers = cluster_frontiers(grid, states, min_size=3)
+    view = dict(sensor_range=4.0, length_scale=6.0, in_sight=in_sight)
+    scored = score_frontiers(frontiers, grid, nav, robot, **view)
+    patch = next(f for f in scored if f.centroid[0] > 2.0)
+    middle = patch.cells[np.argmin(np.hypot(*(grid.column_center(patch.cells) - patch.centroid).T))]
+    sees = _line_is_clear(grid, states, patch.viewpoint, grid.column_center(middle))
+    if in_sight:  # from the door, across the room
+        assert patch.viewpoint[0] < 1.0 and patch.viewpoint[1] < 2.1 and sees
+    else:  # the nearest navigable column: in the corridor, right behind the wall
+        assert patch.viewpoint[1] > 2.0 and not sees
+        assert abs(patch.viewpoint[0] - patch.centroid[0]) < 0.2
+
+
+def _explorer_on(grid, states, **settings):
+    explorer = FrontierExplorer(ExplorerConfig(**settings))
+    explorer.grid, explorer.band = grid, states
+    explorer.swept = np.zeros(states.shape[:2], bool)
+    return explorer
+
+
+def test_a_given_up_frontier_is_tried_again_only_from_clearly_nearer():
+    grid, states, nav = _room_behind_a_wall()
+    explorer = _explorer_on(grid, states)
+    robot = grid.column_center(np.array([5, 25]))
+    view = dict(sensor_range=4.0, length_scale=6.0, in_sight=False)
+    patch = next(
+        f
+        for f in score_frontiers(cluster_frontiers(grid, states, 3), grid, nav, robot, **view)
+        if f.centroid[0] > 2.0
+    )
+    standoff = np.hypot(*(patch.viewpoint - patch.centroid))
+    explorer.give_up(patch)
+    left = cluster_frontiers(grid, states, 3, ignored=explorer.ignored)
+    assert all(f.centroid[0] < 2.0 for f in left)  # no longer a frontier to target
+    (retry,) = explorer.retries()
+    assert np.allclose(retry.centroid, patch.centroid)
+    assert retry.retry_within == pytest.approx(standoff - 0.5)
+    retry.viewpoint = retry.centroid + np.array([0.0, standoff - 0.45])
+    assert not retry.retry_allowed  # not nearer by 0.5 m: still given up
+    retry.viewpoint = retry.centroid + np.array([0.0, standoff - 0.55])
+    assert retry.retry_allowed
+    explorer.give_up(retry)  # given up again from there: a retry needs 0.5 m nearer again,
+    assert standoff - 0.55 < 0.5  # which no viewpoint can be
+    assert explorer.retries() == []
+    assert _explorer_on(grid, states, retry_nearer_m=np.inf).retries() == []
+    with pytest.raises(ValueError, match="retry_nearer_m"):
+        ExplorerConfig(retry_nearer_m=0.0)
+    with pytest.raises(ValueError, match="viewpoint_rule"):
+        ExplorerConfig(viewpoint_rule="closest")
 
 
 def _tour_cost(order, first_leg, between):

@@ -49,7 +49,8 @@ class ExplorerConfig:
 
     A frontier's viewpoint is the reachable collision-free column nearest its centroid:
     ``in_sight`` takes the nearest that sees the frontier's middle cell past every observed
-    obstacle (within sensor range, else as ``nearest``), so that it is not behind a wall.
+    obstacle within sensor range, so that it is not behind a wall; frontiers with no such
+    viewpoint are targeted only when no other is.
     A frontier still open once its viewpoint is reached and faced is given up; it is tried
     again once a viewpoint ``retry_nearer_m`` nearer to it is reachable (``inf``: never).
     """
@@ -218,11 +219,14 @@ class FrontierExplorer:
         ok = np.all((idx >= 0) & (idx < mask.shape), axis=1)
         return mask[idx[ok, 0], idx[ok, 1]].sum() >= 0.2 * len(idx)
 
-    def nav_grid(self) -> np.ndarray:
-        """Columns where the check cylinder is (approximately) clear: the grid for path costs."""
+    def nav_grid(self, relaxed: bool = False) -> np.ndarray:
+        """Columns where the check cylinder is clear (measured between column centres, with
+        half a column to spare unless ``relaxed``): the grid for path costs. Relaxed, it
+        also passes gaps the collision check allows only just."""
         clearance = ndimage.distance_transform_edt(~self.obstacles.any(axis=2))
         clearance *= self.grid.voxel_size
-        return clearance > self.config.check_radius + self.grid.voxel_size / 2
+        spare = 0.0 if relaxed else self.grid.voxel_size / 2
+        return clearance > self.config.check_radius + spare
 
     def cache_key(self, occ_map: OccupancyMap) -> tuple:
         """What the band grid and the fcl obstacles depend on."""
@@ -273,21 +277,12 @@ class FrontierExplorer:
                 return self._done(Plan("start_in_collision", overlays=overlays), t0)
             return self._done(Plan("escape", np.stack([xy, escape]), overlays=overlays), t0)
         nav = self.nav_grid()
-        scored = score_frontiers(
-            frontiers,
-            self.grid,
-            nav,
-            xy,
-            cfg.sensor_range,
-            cfg.length_scale,
-            checker.is_free,
-            float(pose[2]),
-            cfg.turn_cost,
-            *self.gain_inputs(),
-            *self.beyond_inputs(),
-            in_sight=cfg.viewpoint_rule == "in_sight",
-        )
-        scored = self.reweigh([f for f in scored if f.retry_allowed])
+        scored = self._score(frontiers, nav, pose, checker)
+        if not scored:  # e.g. the robot stands where the grid cuts it off from open space
+            nav = self.nav_grid(relaxed=True)
+            scored = self._score(frontiers, nav, pose, checker)
+        scored = [f for f in scored if f.retry_allowed]
+        scored = self.reweigh([f for f in scored if f.in_sight] or scored)
         if not scored and all(f.retry_within is not None for f in frontiers):
             return self._done(Plan("no_frontiers", overlays=overlays), t0)
         if cfg.goal_rule == "nearest":
@@ -303,6 +298,30 @@ class FrontierExplorer:
                 return self._done(plan, t0)
         status = "no_path" if scored else "no_reachable_frontier"
         return self._done(Plan(status, candidates=candidates, overlays=overlays), t0)
+
+    def _score(
+        self,
+        frontiers: list[Frontier],
+        nav: np.ndarray,
+        pose: np.ndarray,
+        checker: FclCollisionChecker,
+    ) -> list[Frontier]:
+        """The frontiers with a viewpoint reachable over ``nav``, scored, best first."""
+        cfg = self.config
+        return score_frontiers(
+            frontiers,
+            self.grid,
+            nav,
+            np.asarray(pose[:2], float),
+            cfg.sensor_range,
+            cfg.length_scale,
+            checker.is_free,
+            float(pose[2]),
+            cfg.turn_cost,
+            *self.gain_inputs(),
+            *self.beyond_inputs(),
+            in_sight=cfg.viewpoint_rule == "in_sight",
+        )
 
     def _plan_to(
         self,

@@ -34,6 +34,7 @@ class Frontier:
     utility: float = 0.0
     face: np.ndarray | None = None  # (2,) what to look at from the viewpoint (None: centroid)
     retry_within: float | None = None  # given up before: only targeted from this near (m)
+    in_sight: bool = True  # the viewpoint sees the frontier's middle cell
 
     @property
     def face_point(self) -> np.ndarray:
@@ -296,9 +297,10 @@ def _viewpoint_column(
     in_sight: bool,
 ) -> tuple[int, int] | None:
     """The frontier's viewpoint: the collision-free reachable column nearest its centroid
-    that sees its middle cell (no observed obstacle on the straight line between) within
-    sensor range (with ``in_sight``); if none does, the nearest collision-free one of the few
-    nearest (None if none). Nearest alone can put the viewpoint behind a wall."""
+    that sees its middle cell (no observed obstacle on the straight line between), with
+    ``in_sight``; if none does, the nearest collision-free one of the few nearest. Always
+    within sensor range of the centroid (None if there is none: facing the frontier from
+    farther shows nothing). Nearest alone can put the viewpoint behind a wall."""
     c = grid.column_index(f.centroid)
     ti, tj = f.cells[np.argmin(np.hypot(*(f.cells - c).T))].tolist()
     d = np.hypot(cells[:, 0] - c[0], cells[:, 1] - c[1])
@@ -311,9 +313,12 @@ def _viewpoint_column(
     n = _first_in_sight(blocked, ti, tj, near, 0)
     while n >= 0:
         if free(*near[n]):
+            f.in_sight = True
             return int(near[n, 0]), int(near[n, 1])
         n = _first_in_sight(blocked, ti, tj, near, n + 1)
-    for i, j in cells[order[:_VIEWPOINT_TRIES]].tolist():
+    f.in_sight = not in_sight  # not known to see it
+    in_range = order[d[order] <= max_cells]
+    for i, j in cells[in_range[:_VIEWPOINT_TRIES]].tolist():
         if free(i, j):
             return i, j
     return None
