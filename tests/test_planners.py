@@ -205,6 +205,27 @@ def test_a_viewpoint_sees_its_frontier_rather_than_stand_behind_a_wall(in_sight)
         assert abs(patch.viewpoint[0] - patch.centroid[0]) < 0.2
 
 
+def test_a_frontier_with_no_viewpoint_in_sensor_range_is_not_a_goal():
+    grid, states, nav = _room_behind_a_wall()
+    robot = grid.column_center(np.array([5, 25]))
+    for in_sight in (True, False):
+        view = dict(sensor_range=0.6, length_scale=6.0, in_sight=in_sight)
+        scored = score_frontiers(cluster_frontiers(grid, states, 3), grid, nav, robot, **view)
+        assert scored and all(f.centroid[0] < 2.0 for f in scored)  # the patch is 0.9 m off
+        assert all(np.hypot(*(f.viewpoint - f.centroid)) <= 0.6 for f in scored)
+
+
+def test_the_relaxed_grid_passes_a_gap_the_strict_one_does_not():
+    explorer = FrontierExplorer()  # check radius 0.28 m
+    obstacles = np.zeros((20, 7, 3), bool)
+    obstacles[:, (0, 6)] = True  # walls 0.5 m apart: the middle column 0.3 m from both
+    explorer.obstacles = obstacles
+    explorer.grid = grid_from(np.zeros((20, 7, 3), np.int8))
+    assert not explorer.nav_grid().any()  # the middle is within 0.33 m of the walls
+    relaxed = explorer.nav_grid(relaxed=True)
+    assert relaxed[:, 3].all() and relaxed.sum() == 20  # only the middle column passes
+
+
 def _explorer_on(grid, states, **settings):
     explorer = FrontierExplorer(ExplorerConfig(**settings))
     explorer.grid, explorer.band = grid, states
