@@ -316,8 +316,9 @@ def test_goals_lie_past_the_frontier_only_where_free_space_is_predicted_with_con
     plan = make_method("oracle", settings={"beyond_m": [0.5, 1.0, 1.5]}).plan(
         occ, np.zeros(3), layer
     )
-    goal_key = np.floor(np.array([*plan.goal, 0.5]) / occ.voxel_size).astype(int)
-    in_unknown = occ.crop_keys(goal_key, (1, 1, 1)).item() == UNKNOWN
+    goal_key = np.floor(np.array([*plan.goal, 0.05]) / occ.voxel_size).astype(int)
+    column = occ.crop_keys(goal_key, (1, 1, 10))  # the robot's band, 0.05-1.05 m
+    in_unknown = bool((column == UNKNOWN).all())  # a column no ray has crossed
     assert plan.status == "ok" and in_unknown == past
     if past:  # it looks on into the predicted room, away from the frontier
         assert np.hypot(*(plan.face - plan.goal)) == pytest.approx(1.0)
