@@ -21,7 +21,6 @@ from scenesense_explore.planners.collision import (
 )
 from scenesense_explore.planners.frontiers import (
     Frontier,
-    cluster_frontiers,
     clusters,
     frontier_mask,
     score_frontiers,
@@ -69,7 +68,7 @@ class ExplorerConfig:
     goals_to_try: int = 4
     look_radius: float = 0.3  # a goal this close is looked at by turning in place
     viewpoint_rule: str = "in_sight"
-    retry_nearer_m: float = 0.5
+    retry_nearer_m: float = 0.5  # metres nearer a given-up frontier must be retried from
     tour_size: int = 6  # frontiers the ``tour`` goal rule orders
     ompl: OmplConfig = field(default_factory=OmplConfig)
 
@@ -118,9 +117,8 @@ class FrontierExplorer:
         """Stop targeting these frontier columns (their viewpoint was reached and they stayed
         open: the camera cannot resolve them from there) until a viewpoint at least
         ``retry_nearer_m`` nearer to them than this one becomes reachable."""
-        standoff = float(np.hypot(*(frontier.viewpoint - frontier.centroid)))
         for i, j in (frontier.cells + frontier.key_lo).tolist():
-            self._given_up[i, j] = min(standoff, self._given_up.get((i, j), np.inf))
+            self._given_up[i, j] = min(frontier.standoff, self._given_up.get((i, j), np.inf))
 
     @staticmethod
     def _mask(keys: Collection[tuple[int, int]], grid: BandGrid) -> np.ndarray:
@@ -136,13 +134,23 @@ class FrontierExplorer:
         """The given-up frontier columns, on the current grid (they change no obstacle)."""
         return self._mask(self._given_up, self.grid)
 
-    def retries(self) -> list[Frontier]:
-        """Clusters of still-open given-up columns, each to be targeted again only from a
-        viewpoint nearer than ``retry_within`` to its centroid (none if never retried)."""
-        if np.isinf(self.config.retry_nearer_m):
+    def frontiers(self) -> list[Frontier]:
+        """This map's frontier clusters: the ones never given up, largest first, then the
+        given-up ones that may be tried again (see ``retries``)."""
+        mask = frontier_mask(self.band, self.swept)
+        ignored = self.ignored
+        fresh = clusters(self.grid, mask & ~ignored, self.config.min_frontier_cells)
+        return fresh + self.retries(mask & ignored)
+
+    def retries(self, given_up: np.ndarray | None = None) -> list[Frontier]:
+        """Clusters of still-open given-up columns (``given_up``: their mask, if known), each
+        to be targeted again only from a viewpoint nearer than ``retry_within`` to its
+        centroid (none if never retried)."""
+        if np.isinf(self.config.retry_nearer_m) or not self._given_up:
             return []
-        mask = frontier_mask(self.band, self.swept) & self.ignored
-        retries = clusters(self.grid, mask, self.config.min_frontier_cells)
+        if given_up is None:
+            given_up = frontier_mask(self.band, self.swept) & self.ignored
+        retries = clusters(self.grid, given_up, self.config.min_frontier_cells)
         for f in retries:
             keys = (f.cells + f.key_lo).tolist()
             standoff = float(np.median([self._given_up[i, j] for i, j in keys]))
@@ -263,10 +271,7 @@ class FrontierExplorer:
         t0 = time.perf_counter()
         self.record_pose(pose, occ_map.voxel_size)
         checker = self.update_checker(occ_map)
-        frontiers = cluster_frontiers(
-            self.grid, self.band, cfg.min_frontier_cells, self.swept, self.ignored
-        )
-        frontiers += self.retries()
+        frontiers = self.frontiers()
         overlays = {"frontiers": np.array([f.centroid for f in frontiers]).reshape(-1, 2)}
         xy = np.asarray(pose[:2], float)
         if not frontiers:

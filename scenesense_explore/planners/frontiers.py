@@ -45,14 +45,17 @@ class Frontier:
         return len(self.cells)
 
     @property
+    def standoff(self) -> float:
+        """Metres from the viewpoint to the centroid (inf before scoring)."""
+        if self.viewpoint is None:
+            return np.inf
+        return float(np.hypot(*(self.viewpoint - self.centroid)))
+
+    @property
     def retry_allowed(self) -> bool:
         """A frontier given up before may be targeted only from a viewpoint nearer to its
         centroid than ``retry_within``."""
-        if self.retry_within is None:
-            return True
-        return self.viewpoint is not None and (
-            float(np.hypot(*(self.viewpoint - self.centroid))) < self.retry_within
-        )
+        return self.retry_within is None or self.standoff < self.retry_within
 
 
 def frontier_mask(band: np.ndarray, swept: np.ndarray | None = None) -> np.ndarray:
@@ -256,7 +259,9 @@ def score_frontiers(
         at = _viewpoint_column(f, cells, blocked, score.max_cells, grid, is_free, in_sight)
         if at is None:
             continue
-        score(f, *at)
+        i, j, sees = at
+        f.in_sight = sees or not in_sight  # with the plain rule no frontier is set back
+        score(f, i, j)
         if deeper is not None:
             _move_beyond(f, deeper, beyond_m, score, is_free)
         scored.append(f)
@@ -295,32 +300,30 @@ def _viewpoint_column(
     grid: BandGrid,
     is_free,
     in_sight: bool,
-) -> tuple[int, int] | None:
-    """The frontier's viewpoint: the collision-free reachable column nearest its centroid
-    that sees its middle cell (no observed obstacle on the straight line between), with
-    ``in_sight``; if none does, the nearest collision-free one of the few nearest. Always
-    within sensor range of the centroid (None if there is none: facing the frontier from
-    farther shows nothing). Nearest alone can put the viewpoint behind a wall."""
+) -> tuple[int, int, bool] | None:
+    """The frontier's viewpoint column and whether it sees the frontier: the collision-free
+    reachable column nearest its centroid that sees its middle cell (no observed obstacle on
+    the straight line between), with ``in_sight``; if none does, the nearest collision-free
+    one of the few nearest. Always within sensor range of the centroid (None if there is
+    none: facing the frontier from farther shows nothing). Nearest alone can put the
+    viewpoint behind a wall."""
     c = grid.column_index(f.centroid)
     ti, tj = f.cells[np.argmin(np.hypot(*(f.cells - c).T))].tolist()
     d = np.hypot(cells[:, 0] - c[0], cells[:, 1] - c[1])
     order = np.argsort(d)
+    near = cells[order[d[order] <= max_cells]]
 
     def free(i: int, j: int) -> bool:
         return is_free is None or bool(is_free(*grid.column_center(np.array([i, j]))))
 
-    near = cells[order[d[order] <= max_cells]] if in_sight else cells[:0]
-    n = _first_in_sight(blocked, ti, tj, near, 0)
+    n = _first_in_sight(blocked, ti, tj, near, 0) if in_sight else -1
     while n >= 0:
         if free(*near[n]):
-            f.in_sight = True
-            return int(near[n, 0]), int(near[n, 1])
+            return int(near[n, 0]), int(near[n, 1]), True
         n = _first_in_sight(blocked, ti, tj, near, n + 1)
-    f.in_sight = not in_sight  # not known to see it
-    in_range = order[d[order] <= max_cells]
-    for i, j in cells[in_range[:_VIEWPOINT_TRIES]].tolist():
+    for i, j in near[:_VIEWPOINT_TRIES].tolist():
         if free(i, j):
-            return i, j
+            return i, j, False
     return None
 
 
