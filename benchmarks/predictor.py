@@ -2,7 +2,8 @@
 paper preset, and the planner's in-loop call (4 windows x K = 4 in one batch).
 
 The shipped model is timed end to end through ``Predictor.predict``, for one window and for
-the four windows the planner predicts per call (the budget: at most 0.5 s on 2 threads); the
+the four windows the planner predicts per call (the budget: at most 0.5 s on 2 threads), in
+its own number format and in both float32 and bfloat16 (autocast); the
 unconditional ``lean`` preset at 6 steps (the model shipped before ``lean-map``) is timed the
 same way beside it. The paper preset (conditional, DDPM, 30 steps, guidance 3: a batch of 2K
 per step) runs with random weights (latency does not depend on them) and is timed as its
@@ -40,19 +41,23 @@ def point_cloud(n: int = 20_000, seed: int = 0) -> np.ndarray:
 
 
 def time_predict(
-    predictor: Predictor, repeats: int, rgbd: np.ndarray | None = None, windows: int = 1
+    predictor: Predictor,
+    repeats: int,
+    rgbd: np.ndarray | None = None,
+    windows: int = 1,
+    precision: str | None = None,
 ) -> float:
     """Median seconds of a full K = 4 prediction of ``windows`` maps in one batch (after two
-    warm-up calls)."""
+    warm-up calls); ``precision`` as in ``Predictor.predict`` (default: the checkpoint's)."""
     m = local_map() if windows == 1 else np.stack([local_map(i) for i in range(windows)])
     if rgbd is not None and windows > 1:
         rgbd = np.stack([rgbd] * windows)
     for i in range(2):
-        predictor.predict(m, rgbd=rgbd, k=K, seed=i)
+        predictor.predict(m, rgbd=rgbd, k=K, seed=i, precision=precision)
     times = []
     for i in range(repeats):
         t0 = time.perf_counter()
-        predictor.predict(m, rgbd=rgbd, k=K, seed=i)
+        predictor.predict(m, rgbd=rgbd, k=K, seed=i, precision=precision)
         times.append(time.perf_counter() - t0)
     return float(np.median(times))
 
@@ -100,6 +105,9 @@ def main(repeats: int = 10) -> dict:
     lean = Predictor.load(device="cpu")  # the shipped model
     default_s = time_predict(lean, repeats)
     windows_s = time_predict(lean, repeats, windows=WINDOWS)
+    # the same model in both number formats (the shipped config names one of them)
+    windows_fp32_s = time_predict(lean, repeats, windows=WINDOWS, precision="float32")
+    windows_bf16_s = time_predict(lean, repeats, windows=WINDOWS, precision="bfloat16")
     before = Predictor.from_config(preset("lean"), seed=0, device="cpu")
     before_windows_s = time_predict(before, repeats, windows=WINDOWS)
     # Also on one thread: when other processes share the two cores, torch's spinning worker
@@ -119,6 +127,10 @@ def main(repeats: int = 10) -> dict:
         "four_windows_k4_s": round(windows_s, 3),
         "lean_6_steps_four_windows_k4_s": round(before_windows_s, 3),
         "four_windows_ratio_to_lean_6_steps": round(windows_s / before_windows_s, 2),
+        "four_windows_k4_float32_s": round(windows_fp32_s, 3),
+        "four_windows_k4_bfloat16_s": round(windows_bf16_s, 3),
+        "bfloat16_speedup": round(windows_fp32_s / windows_bf16_s, 2),
+        "default_precision": lean.config.precision,
         "budget_s": BUDGET_S,
         "within_budget": windows_s <= BUDGET_S,
         "default_preset": lean.config.name,

@@ -5,6 +5,8 @@
         --data runs/data/train_varied --steps 1200 --out runs/predictor_variants
 
 writes ``OUT/VARIANT/model/`` (resumable: run the same command again after a stop).
+``--init-from CHECKPOINT`` starts from trained weights (a longer schedule after a short run);
+``--precision bfloat16`` runs the forward pass under autocast (about 1.4x faster on this CPU).
 """
 
 from __future__ import annotations
@@ -46,6 +48,12 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("runs/predictor_variants"))
+    parser.add_argument("--precision", choices=("float32", "bfloat16"), default="float32")
+    parser.add_argument("--init-from", type=Path, default=None)
+    parser.add_argument("--checkpoint-every", type=int, default=200)
+    parser.add_argument(
+        "--keep-checkpoints", type=int, default=2, help="newest checkpoints kept (curves: more)"
+    )
     args = parser.parse_args()
     result = train(
         args.data,
@@ -57,7 +65,10 @@ def main() -> None:
         warmup=args.warmup,
         seed=args.seed,
         known_weight=VARIANTS[args.variant][2],
-        checkpoint_every=200,
+        checkpoint_every=args.checkpoint_every,
+        keep_checkpoints=args.keep_checkpoints,
+        precision=args.precision,
+        init_from=args.init_from,
         metadata={"command": "python " + shlex.join(sys.argv), "variant": args.variant},
     )
     print(result.model_dir, f"{result.wall_s:.0f} s")

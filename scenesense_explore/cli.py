@@ -318,6 +318,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         conditioning=args.conditioning,
         known_weight=args.known_weight,
         metadata={"command": "scenesense-explore " + shlex.join(sys.argv[1:])},
+        precision=args.precision,
+        init_from=args.init_from,
     )
     print(result)
     return 0
@@ -428,6 +430,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 CLI_PRESETS = ("lean", "lean-map", "paper")
+CLI_PRECISIONS = ("float32", "bfloat16")  # the predictor's PRECISIONS (a test checks)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -609,6 +612,18 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=1.0,
         help="loss weight of the voxels the recorded map observed (unknown ones weigh 1)",
+    )
+    p.add_argument(
+        "--precision",
+        choices=CLI_PRECISIONS,
+        default="float32",
+        help="number format of the forward pass (bfloat16: autocast, ~1.4x faster on AMX CPUs)",
+    )
+    p.add_argument(
+        "--init-from",
+        type=Path,
+        default=None,
+        help="checkpoint directory whose weights start the run (e.g. a longer schedule)",
     )
     p.add_argument("--no-resume", action="store_true", help="start over, deleting checkpoints")
     p.set_defaults(func=cmd_train)

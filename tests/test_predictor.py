@@ -458,6 +458,43 @@ def test_map_input_training_weights_unknown_voxels_and_resumes(tmp_path):
         train(tmp_path / "data", TINY_MAP, tmp_path / "d", **{**kw, "known_weight": 2.0})
 
 
+def test_bfloat16_training_resumes_exactly_and_init_from_starts_from_weights(tmp_path):
+    _synthetic_shards(tmp_path / "data", with_points=False)
+    kw = dict(
+        steps=6, batch_size=3, lr=2e-3, warmup=2, log_every=2, checkpoint_every=3, progress=False
+    )
+    bf16 = train(tmp_path / "data", TINY_MAP, tmp_path / "a", precision="bfloat16", **kw)
+    fp32 = train(tmp_path / "data", TINY_MAP, tmp_path / "f", **kw)
+    assert bf16.losses != fp32.losses and np.allclose(bf16.losses, fp32.losses, rtol=0.1)
+    shutil.copytree(tmp_path / "a", tmp_path / "b")
+    shutil.rmtree(tmp_path / "b" / "checkpoints" / "step_00000006")
+    resumed = train(tmp_path / "data", TINY_MAP, tmp_path / "b", precision="bfloat16", **kw)
+    assert resumed.start_step == 3 and resumed.losses == bf16.losses[3:]
+    assert Predictor.load(bf16.model_dir).metadata["precision"] == "bfloat16"
+    # a second schedule that starts from the first run's weights
+    longer = train(tmp_path / "data", TINY_MAP, tmp_path / "c", init_from=bf16.model_dir, **kw)
+    assert longer.losses[0] < fp32.losses[0]  # it starts where the trained weights are
+    assert Predictor.load(longer.model_dir).metadata["init_from"] == str(bf16.model_dir)
+    with pytest.raises(CheckpointError, match="vs config"):  # weights of another shape
+        train(tmp_path / "data", TINY, tmp_path / "d", init_from=bf16.model_dir, **kw)
+    with pytest.raises(ValueError, match="precision"):
+        train(tmp_path / "data", TINY_MAP, tmp_path / "e", precision="float16", **kw)
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_bfloat16_prediction_keeps_observed_space_and_is_close_to_float32(seed):
+    predictor = Predictor.from_config(TINY_MAP, seed=0, device="cpu")
+    local_map = random_map(seed)
+    full = predictor.predict(local_map, k=3, seed=seed)
+    half = predictor.predict(local_map, k=3, seed=seed, precision="bfloat16")
+    assert_honours(local_map, half.vote, half.samples)
+    # the same noise: most voxels come out the same
+    assert (full.samples == half.samples).mean() > 0.9
+    with pytest.raises(ValueError, match="precision"):
+        predictor.predict(local_map, k=1, precision="half")
+
+
 def test_weighted_loss_ignores_known_voxels_at_zero_weight():
     """With weight 0 on observed voxels, the loss is the plain MSE over the unknown ones."""
     from scenesense_explore.predictor.training import diffusion_loss

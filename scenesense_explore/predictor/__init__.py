@@ -18,6 +18,7 @@ from scenesense_explore.predictor.checkpoint import (
 )
 from scenesense_explore.predictor.config import (
     GRID_SHAPE,
+    PRECISIONS,
     PRESETS,
     SAMPLERS,
     NoiseScheduleConfig,
@@ -35,6 +36,7 @@ from scenesense_explore.predictor.training import TrainResult, train
 __all__ = [
     "DEFAULT_WEIGHTS",
     "GRID_SHAPE",
+    "PRECISIONS",
     "PRESETS",
     "SAMPLERS",
     "CheckpointError",

@@ -17,6 +17,10 @@ CROP_EXTENT_M: tuple[float, float, float] = tuple(n * VOXEL_SIZE_M for n in GRID
 SAMPLERS: tuple[str, ...] = ("ddpm", "ddim", "dpmsolver++")
 # Steps used when a sampler other than the config's own is asked for without a step count.
 DEFAULT_STEPS: dict[str, int] = {"ddpm": 30, "ddim": 10, "dpmsolver++": 6}
+# Number formats of the denoiser's convolutions and matrix products (torch.autocast for
+# bfloat16; the sampler's arithmetic stays float32). On CPUs with AMX or AVX-512 BF16, such as
+# this machine's, bfloat16 runs a lean prediction about 1.6x faster; elsewhere it is emulated.
+PRECISIONS: tuple[str, ...] = ("float32", "bfloat16")
 PRESETS: tuple[str, ...] = ("lean", "lean-map", "paper")
 
 
@@ -130,6 +134,7 @@ class PredictorConfig:
     # two more groups of 23 channels (observed occupied, observed free) beside the noised grid,
     # so the net sees what is known at every step instead of only through inpainting.
     map_input: bool = False
+    precision: str = "float32"  # inference number format, one of PRECISIONS
 
     @property
     def in_channels(self) -> int:
@@ -150,6 +155,8 @@ class PredictorConfig:
             raise ValueError(f"unknown sampler {self.sampler!r}; choose from {SAMPLERS}")
         if not 1 <= self.steps <= self.schedule.num_train_timesteps:
             raise ValueError(f"steps must be in [1, {self.schedule.num_train_timesteps}]")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"unknown precision {self.precision!r}; choose from {PRECISIONS}")
         if not 0.0 <= self.cond_dropout < 1.0:
             raise ValueError("cond_dropout must be in [0, 1)")
         if self.cross_attention_dim < 1:

@@ -217,6 +217,7 @@ class Predictor:
         sampler: str | None = None,
         seed: int | None = None,
         inpaint: bool = True,
+        precision: str | None = None,
     ) -> Prediction:
         """Draw ``k`` completions of ``local_map`` in one batch and vote them.
 
@@ -225,6 +226,7 @@ class Predictor:
         an (N, P, 6) array or a list of N clouds (``None`` or empty rows: no conditioning).
         ``steps``/``guidance``/``sampler`` default to the checkpoint's config. ``seed`` makes the
         result deterministic. ``inpaint=False`` exists only for the paper's ablation.
+        ``precision``: the denoiser's number format (default: the config's, see PRECISIONS).
         """
         maps, single = check_local_maps(local_map)
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
@@ -251,6 +253,7 @@ class Predictor:
             tokens=tokens,
             guidance=guidance,
             inpaint=inpaint,
+            precision=precision,
         )
         samples = from_model_layout((x > 0).cpu().numpy()).reshape(len(maps), k, *GRID_SHAPE)
         vote = samples.mean(axis=1, dtype=np.float32)

@@ -11,7 +11,7 @@ import torch
 from diffusers import DDIMScheduler, DDPMScheduler, DPMSolverMultistepScheduler
 from diffusers.schedulers.scheduling_utils import SchedulerMixin
 
-from scenesense_explore.predictor.config import SAMPLERS, NoiseScheduleConfig
+from scenesense_explore.predictor.config import PRECISIONS, SAMPLERS, NoiseScheduleConfig
 from scenesense_explore.predictor.model import OccupancyDenoiser
 
 
@@ -49,6 +49,11 @@ def make_scheduler(schedule: NoiseScheduleConfig, sampler: str) -> SchedulerMixi
             timestep_spacing="trailing",
         )
     raise ValueError(f"unknown sampler {sampler!r}; choose from {SAMPLERS}")
+
+
+def autocast(device: torch.device, precision: str) -> torch.autocast:
+    """The autocast context of a precision (float32: disabled)."""
+    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bfloat16")
 
 
 def _guided_noise(
@@ -95,6 +100,7 @@ def sample_occupancy(
     tokens: torch.Tensor | None = None,
     guidance: float = 1.0,
     inpaint: bool = True,
+    precision: str | None = None,
 ) -> torch.Tensor:
     """Sample (B, 23, 40, 40) grids in [-1, 1] given observations in {-1 unknown, 0 free, 1 occ}.
 
@@ -102,8 +108,12 @@ def sample_occupancy(
     to a forward-noised +1 and observed-free voxels to a forward-noised -1 at the current step's
     noise level; after the last step the clean observed values are written back, so observed space
     is never changed. ``map_input`` models also read the observation at every step.
-    ``inpaint=False`` (the paper's ablation only) ignores the observation.
+    ``inpaint=False`` (the paper's ablation only) ignores the observation. ``precision``
+    (default: the model config's) is the denoiser's number format; the loop stays float32.
     """
+    precision = precision or model.config.precision
+    if precision not in PRECISIONS:
+        raise ValueError(f"unknown precision {precision!r}; choose from {PRECISIONS}")
     scheduler = make_scheduler(model.config.schedule, sampler)
     device = observed.device
     with warnings.catch_warnings():
@@ -123,6 +133,7 @@ def sample_occupancy(
             noise = torch.randn(shape, generator=generator, device=device)
             x = torch.where(known, scheduler.add_noise(clean, noise, t.expand(batch)), x)
         model_x = scheduler.scale_model_input(x, t)
-        eps = _guided_noise(model, model_x, t, tokens, guidance, map_channels)
-        x = scheduler.step(eps, t, x, generator=generator).prev_sample
+        with autocast(device, precision):
+            eps = _guided_noise(model, model_x, t, tokens, guidance, map_channels)
+        x = scheduler.step(eps.float(), t, x, generator=generator).prev_sample
     return torch.where(known, clean, x) if inpaint else x

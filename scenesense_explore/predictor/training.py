@@ -31,12 +31,12 @@ from scenesense_explore.predictor.checkpoint import (
     read_tensors,
     save_checkpoint,
 )
-from scenesense_explore.predictor.config import GRID_SHAPE, PredictorConfig
+from scenesense_explore.predictor.config import GRID_SHAPE, PRECISIONS, PredictorConfig
 from scenesense_explore.predictor.config import preset as preset_config
 from scenesense_explore.predictor.data import OccupancyData, augment_batch, load_shards
 from scenesense_explore.predictor.model import OccupancyDenoiser, build_model, to_model_layout
 from scenesense_explore.predictor.predict import pick_device
-from scenesense_explore.predictor.sampling import training_scheduler
+from scenesense_explore.predictor.sampling import autocast, training_scheduler
 
 STATE_TENSORS = "training_state.safetensors"
 STATE_JSON = "training_state.json"  # written last: its presence marks a complete checkpoint
@@ -89,7 +89,7 @@ def diffusion_loss(
     )
     noisy = noise_scheduler.add_noise(x0, noise, t)
     channels = model.map_channels(observed) if model.config.map_input else None
-    estimate = model(noisy, t, tokens, map_channels=channels)
+    estimate = model(noisy, t, tokens, map_channels=channels).float()
     if observed is None or known_weight == 1.0:
         return F.mse_loss(estimate, noise)
     weight = torch.where(observed >= 0, known_weight, 1.0).to(x0.dtype)
@@ -142,6 +142,8 @@ def train(
     max_grad_norm: float = 1.0,
     progress: bool = True,
     metadata: dict[str, Any] | None = None,
+    precision: str = "float32",
+    init_from: str | Path | None = None,
 ) -> TrainResult:
     """Train a preset (or a given config) on the shards in ``data_dir``; resumes by default.
 
@@ -149,10 +151,15 @@ def train(
     config required). ``resume=False`` deletes earlier checkpoints and the loss log of ``out_dir``.
     ``known_weight`` weighs the loss of the voxels the recorded running map had observed (1:
     plain MSE). ``metadata`` is stored in the final checkpoint's config.json (e.g. the command
-    that ran).
+    that ran). ``precision="bfloat16"`` runs the forward pass under autocast (weights,
+    gradients and optimizer stay float32). ``init_from``: a checkpoint directory whose weights
+    start a fresh run (fine-tuning or a longer schedule after a finished one; ignored when the
+    run resumes from its own checkpoint).
     """
     if steps < 1 or batch_size < 1 or log_every < 1 or checkpoint_every < 1:
         raise ValueError("steps, batch_size, log_every and checkpoint_every must be >= 1")
+    if precision not in PRECISIONS:
+        raise ValueError(f"unknown precision {precision!r}; choose from {PRECISIONS}")
     if not 0.0 <= known_weight <= 1.0:
         raise ValueError(f"known_weight must lie in [0, 1], got {known_weight}")
     if isinstance(preset, PredictorConfig):
@@ -178,9 +185,12 @@ def train(
         start, elapsed = _restore(latest, model, optimizer, lr_schedule, rng, generator, config)
         if start > steps:
             raise ValueError(f"{latest} is already at step {start}, past the {steps} asked for")
-    elif not resume:
-        shutil.rmtree(ckpt_root, ignore_errors=True)
-        (out_dir / LOG_FILE).unlink(missing_ok=True)
+    else:
+        if not resume:
+            shutil.rmtree(ckpt_root, ignore_errors=True)
+            (out_dir / LOG_FILE).unlink(missing_ok=True)
+        if init_from is not None:
+            load_state(model, read_tensors(Path(init_from) / WEIGHTS_FILE), init_from)
     out_dir.mkdir(parents=True, exist_ok=True)
     log = _CsvLog(out_dir / LOG_FILE, start)
 
@@ -193,6 +203,8 @@ def train(
         known_weight=known_weight,
         weight_decay=weight_decay,
         max_grad_norm=max_grad_norm,
+        precision=precision,
+        init_from=None if init_from is None else str(init_from),
     )
     losses: list[float] = []
     window: list[float] = []
@@ -202,12 +214,19 @@ def train(
         for step in range(start + 1, steps + 1):
             batch = make_batch(data, config, batch_size, rng, dev, with_maps)
             tokens = None
-            if batch.points is not None:
-                keep = torch.rand(len(batch.x0), generator=generator, device=dev)
-                tokens = model.encode(batch.points, keep >= config.cond_dropout, generator)
-            loss = diffusion_loss(
-                model, noise_scheduler, batch.x0, generator, tokens, batch.observed, known_weight
-            )
+            with autocast(dev, precision):
+                if batch.points is not None:
+                    keep = torch.rand(len(batch.x0), generator=generator, device=dev)
+                    tokens = model.encode(batch.points, keep >= config.cond_dropout, generator)
+                loss = diffusion_loss(
+                    model,
+                    noise_scheduler,
+                    batch.x0,
+                    generator,
+                    tokens,
+                    batch.observed,
+                    known_weight,
+                )
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), max_grad_norm)
