@@ -495,6 +495,22 @@ def test_bfloat16_prediction_keeps_observed_space_and_is_close_to_float32(seed):
         predictor.predict(local_map, k=1, precision="half")
 
 
+def test_inference_defaults_change_after_training_but_not_the_architecture(tmp_path):
+    from scenesense_explore.predictor.checkpoint import set_inference_defaults
+
+    model = build_model(TINY_MAP, seed=0)
+    save_checkpoint(tmp_path / "ckpt", model, TINY_MAP, {"note": "kept"})
+    new = set_inference_defaults(tmp_path / "ckpt", steps=2, precision="bfloat16")
+    loaded = Predictor.load(tmp_path / "ckpt")
+    assert loaded.config == new and (new.steps, new.precision) == (2, "bfloat16")
+    assert loaded.metadata == {"note": "kept"}
+    with pytest.raises(ValueError, match="only"):
+        set_inference_defaults(tmp_path / "ckpt", map_input=False)
+    with pytest.raises(ValueError, match="precision"):
+        set_inference_defaults(tmp_path / "ckpt", precision="int8")
+    assert Predictor.load(tmp_path / "ckpt").config == new  # a refused change writes nothing
+
+
 def test_weighted_loss_ignores_known_voxels_at_zero_weight():
     """With weight 0 on observed voxels, the loss is the plain MSE over the unknown ones."""
     from scenesense_explore.predictor.training import diffusion_loss

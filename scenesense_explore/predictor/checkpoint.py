@@ -9,6 +9,8 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -99,12 +101,35 @@ def read_config(directory: str | Path) -> tuple[PredictorConfig, dict[str, Any]]
     return config, header.get("metadata", {})
 
 
+# The config fields that say how to sample, not what the weights are: the settings chosen on
+# validation after training may change them.
+INFERENCE_FIELDS: tuple[str, ...] = ("sampler", "steps", "guidance", "precision")
+
+
 def update_metadata(directory: str | Path, **items: Any) -> Path:
     """Merge ``items`` into a checkpoint's metadata (its weights are not touched)."""
     read_config(directory)  # a clear error for anything but a checkpoint
+    return _rewrite(directory, lambda header: header["metadata"].update(items))
+
+
+def set_inference_defaults(directory: str | Path, **changes: Any) -> PredictorConfig:
+    """Change a checkpoint's sampling defaults (``INFERENCE_FIELDS`` only: the weights'
+    architecture stays what it was trained as); returns the new, validated config."""
+    config, _ = read_config(directory)
+    other = sorted(set(changes) - set(INFERENCE_FIELDS))
+    if other:
+        raise ValueError(f"only {INFERENCE_FIELDS} can change after training, not {other}")
+    new = replace(config, **changes).validate()
+    _rewrite(directory, lambda header: header.update(config=new.to_dict()))
+    return new
+
+
+def _rewrite(directory: str | Path, change: Callable[[dict[str, Any]], None]) -> Path:
+    """Apply ``change`` to a checkpoint's config.json header and replace the file atomically."""
     path = Path(directory) / CONFIG_FILE
     header = json.loads(path.read_text())
-    header["metadata"] = {**header.get("metadata", {}), **items}
+    header.setdefault("metadata", {})
+    change(header)
     text = json.dumps(header, indent=2)
     tmp = path.with_suffix(".tmp")
     tmp.write_text(text)
