@@ -25,6 +25,7 @@ COLUMNS = (
     ("band.false_occupied", "band false-occupied"),
     ("vote0_occupied", "band: occupied share at vote 0"),
 )
+GOALS = {"f1_unobserved": 0.75, "band.false_free": 0.15, "band.false_occupied": 0.10}  # issue 15
 
 
 def score(path: Path, data, steps: int, threshold: float, seed: int) -> dict:
@@ -63,8 +64,10 @@ def plot(rows: list[dict], out: Path, title: str) -> None:
     fig, ax = plt.subplots(figsize=(7, 4))
     steps = [r["step"] for r in rows]
     for key, label in COLUMNS:
-        ax.plot(steps, [r[key] for r in rows], marker="o", label=label)
-    ax.set_xlabel("training step of this run")
+        (line,) = ax.plot(steps, [r[key] for r in rows], marker="o", label=label)
+        if key in GOALS:
+            ax.axhline(GOALS[key], color=line.get_color(), linestyle=":", linewidth=1)
+    ax.set_xlabel("training steps of this run (dotted: the goals)")
     ax.set_ylabel("validation score")
     ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3)
