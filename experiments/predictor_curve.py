@@ -3,7 +3,7 @@
 is chosen on validation like every other setting.
 
     python experiments/predictor_curve.py --run runs/predictor_variants/map-kw0.1-long \\
-        --val runs/data/val --stride 4 --start scenesense_explore/predictor/weights \\
+        --val runs/data/val --stride 8 --start scenesense_explore/predictor/weights \\
         --out experiments/results/predictor_v3/curve
 
 Writes ``curve.json``, ``curve.csv`` and ``curve.png`` to ``--out``. ``--start`` scores the
