@@ -46,13 +46,9 @@ def score(path: Path, data, steps: int, threshold: float, seed: int) -> dict:
 
 def checkpoints(run: Path) -> list[tuple[int, Path]]:
     """(training step, directory) of every complete checkpoint of a run."""
-    from scenesense_explore.predictor.training import STATE_JSON
+    from scenesense_explore.predictor.training import complete_checkpoints
 
-    found = []
-    for path in sorted((run / "checkpoints").glob("step_*")):
-        if (path / STATE_JSON).is_file():
-            found.append((int(path.name.split("_")[1]), path))
-    return found
+    return [(int(p.name.split("_")[1]), p) for p in complete_checkpoints(run / "checkpoints")]
 
 
 def plot(rows: list[dict], out: Path, title: str) -> None:

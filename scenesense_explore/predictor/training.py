@@ -291,14 +291,14 @@ class _CsvLog:
         self._file.close()
 
 
-def _complete(root: Path) -> list[Path]:
+def complete_checkpoints(root: Path) -> list[Path]:
     """Complete checkpoints under ``root``, oldest first."""
     return sorted(p for p in root.glob("step_*") if (p / STATE_JSON).is_file())
 
 
 def latest_checkpoint(out_dir: str | Path) -> Path | None:
     """The newest complete training checkpoint under ``out_dir/checkpoints``, if any."""
-    done = _complete(Path(out_dir) / "checkpoints")
+    done = complete_checkpoints(Path(out_dir) / "checkpoints")
     return done[-1] if done else None
 
 
@@ -382,6 +382,6 @@ def _restore(
 
 def _prune(root: Path, keep: int) -> None:
     """Delete all but the newest ``keep`` complete checkpoints."""
-    done = _complete(root)
+    done = complete_checkpoints(root)
     for old in done[: max(0, len(done) - max(keep, 1))]:
         shutil.rmtree(old, ignore_errors=True)
