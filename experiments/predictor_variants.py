@@ -17,19 +17,21 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-# name -> (preset, UNet changes, known_weight)
+# name -> (preset, UNet changes, known_weight, band_weight)
 VARIANTS = {
-    "lean": ("lean", {}, 1.0),  # the shipped architecture on the new data
-    "map": ("lean-map", {}, 1.0),  # the observed map as input
-    "map-kw0.1": ("lean-map", {}, 0.1),  # ... and the loss on unknown voxels mostly
-    "map-wide-kw0.1": ("lean-map", {"block_out_channels": (48, 96, 128)}, 0.1),
+    "lean": ("lean", {}, 1.0, 1.0),  # the shipped architecture on the new data
+    "map": ("lean-map", {}, 1.0, 1.0),  # the observed map as input
+    "map-kw0.1": ("lean-map", {}, 0.1, 1.0),  # ... and the loss on unknown voxels mostly
+    "map-wide-kw0.1": ("lean-map", {"block_out_channels": (48, 96, 128)}, 0.1, 1.0),
+    # ... and the robot's height band (layers 2-10) weighing 3x the layers outside it
+    "map-kw0.1-band3": ("lean-map", {}, 0.1, 3.0),
 }
 
 
 def variant_config(name: str):
     from scenesense_explore.predictor import preset
 
-    base, unet_changes, _ = VARIANTS[name]
+    base, unet_changes, _, _ = VARIANTS[name]
     config = preset(base)
     if unet_changes:
         config = replace(config, name=f"{base}-wide", unet=replace(config.unet, **unet_changes))
@@ -65,6 +67,7 @@ def main() -> None:
         warmup=args.warmup,
         seed=args.seed,
         known_weight=VARIANTS[args.variant][2],
+        band_weight=VARIANTS[args.variant][3],
         checkpoint_every=args.checkpoint_every,
         keep_checkpoints=args.keep_checkpoints,
         precision=args.precision,

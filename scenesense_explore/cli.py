@@ -317,6 +317,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         checkpoint_every=args.checkpoint_every,
         conditioning=args.conditioning,
         known_weight=args.known_weight,
+        band_weight=args.band_weight,
         metadata={"command": "scenesense-explore " + shlex.join(sys.argv[1:])},
         precision=args.precision,
         init_from=args.init_from,
@@ -612,6 +613,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=1.0,
         help="loss weight of the voxels the recorded map observed (unknown ones weigh 1)",
+    )
+    p.add_argument(
+        "--band-weight",
+        type=float,
+        default=1.0,
+        help="loss weight of the robot's height band (0.1-1.0 m) against the other layers",
     )
     p.add_argument(
         "--precision",

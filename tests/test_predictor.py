@@ -449,13 +449,20 @@ def test_map_input_training_weights_unknown_voxels_and_resumes(tmp_path):
     assert resumed.start_step == 3 and resumed.losses == straight.losses[3:]
     plain = train(tmp_path / "data", TINY_MAP, tmp_path / "c", **{**kw, "known_weight": 1.0})
     assert plain.losses != straight.losses  # the weighting changes the objective
+    banded = train(tmp_path / "data", TINY_MAP, tmp_path / "e", **{**kw, "band_weight": 3.0})
+    assert banded.losses != straight.losses
+    assert Predictor.load(banded.model_dir).metadata["band_weight"] == 3.0
     loaded = Predictor.load(straight.model_dir)
     assert loaded.config.map_input and loaded.metadata["known_weight"] == 0.1
+    assert loaded.metadata["band_weight"] == 1.0
     local_map = random_map(5)
     out = loaded.predict(local_map, k=2, seed=0)
     assert_honours(local_map, out.vote, out.samples)
     with pytest.raises(ValueError, match="known_weight"):
         train(tmp_path / "data", TINY_MAP, tmp_path / "d", **{**kw, "known_weight": 2.0})
+    for bad in (0.0, float("nan")):
+        with pytest.raises(ValueError, match="band_weight"):
+            train(tmp_path / "data", TINY_MAP, tmp_path / "d", **{**kw, "band_weight": bad})
 
 
 def test_bfloat16_training_resumes_exactly_and_init_from_starts_from_weights(tmp_path):
@@ -511,8 +518,11 @@ def test_inference_defaults_change_after_training_but_not_the_architecture(tmp_p
     assert Predictor.load(tmp_path / "ckpt").config == new  # a refused change writes nothing
 
 
-def test_weighted_loss_ignores_known_voxels_at_zero_weight():
-    """With weight 0 on observed voxels, the loss is the plain MSE over the unknown ones."""
+@pytest.mark.parametrize("band_weight", [1.0, 3.0])
+def test_weighted_loss_ignores_known_voxels_at_zero_weight(band_weight):
+    """With weight 0 on observed voxels, the loss is the MSE over the unknown ones, the band's
+    voxels counted ``band_weight`` times."""
+    from scenesense_explore.predictor.scores import BAND_LAYERS
     from scenesense_explore.predictor.training import diffusion_loss
 
     model = build_model(TINY_MAP, seed=0)
@@ -520,7 +530,14 @@ def test_weighted_loss_ignores_known_voxels_at_zero_weight():
     x0 = torch.from_numpy(to_model_layout(random_map(1) == 1)[None].astype(np.float32)) * 2 - 1
     observed = torch.from_numpy(to_model_layout(random_map(2))[None])
     weighted = diffusion_loss(
-        model, noise_scheduler, x0, torch.Generator().manual_seed(0), None, observed, 0.0
+        model,
+        noise_scheduler,
+        x0,
+        torch.Generator().manual_seed(0),
+        None,
+        observed,
+        0.0,
+        band_weight,
     )
     gen = torch.Generator().manual_seed(0)
     noise = torch.randn(x0.shape, generator=gen)
@@ -529,8 +546,9 @@ def test_weighted_loss_ignores_known_voxels_at_zero_weight():
         est = model(
             noise_scheduler.add_noise(x0, noise, t), t, map_channels=model.map_channels(observed)
         )
-    unknown = observed < 0
-    expected = (est - noise)[unknown].square().mean()
+    unknown = (observed < 0).float()
+    unknown[:, BAND_LAYERS] *= band_weight
+    expected = ((est - noise).square() * unknown).sum() / unknown.sum()
     assert torch.allclose(weighted.detach(), expected, rtol=1e-5)
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -37,6 +38,7 @@ from scenesense_explore.predictor.data import OccupancyData, augment_batch, load
 from scenesense_explore.predictor.model import OccupancyDenoiser, build_model, to_model_layout
 from scenesense_explore.predictor.predict import pick_device
 from scenesense_explore.predictor.sampling import autocast, training_scheduler
+from scenesense_explore.predictor.scores import BAND_LAYERS
 
 STATE_TENSORS = "training_state.safetensors"
 STATE_JSON = "training_state.json"  # written last: its presence marks a complete checkpoint
@@ -73,12 +75,15 @@ def diffusion_loss(
     tokens: torch.Tensor | None = None,
     observed: torch.Tensor | None = None,
     known_weight: float = 1.0,
+    band_weight: float = 1.0,
 ) -> torch.Tensor:
     """MSE between true and predicted noise at uniformly drawn timesteps (the DDPM objective).
 
     With ``observed`` maps, ``map_input`` models read them, and the squared error of the voxels
     they observed weighs ``known_weight`` against 1 for the unknown ones (the sampler
-    inpaints observed voxels anyway, so their error matters less)."""
+    inpaints observed voxels anyway, so their error matters less). The error of the robot's
+    height band (``BAND_LAYERS``, what a ground robot plans on) weighs ``band_weight`` against
+    1 for the layers above and below it."""
     noise = torch.randn(x0.shape, generator=generator, device=x0.device)
     t = torch.randint(
         0,
@@ -90,9 +95,13 @@ def diffusion_loss(
     noisy = noise_scheduler.add_noise(x0, noise, t)
     channels = model.map_channels(observed) if model.config.map_input else None
     estimate = model(noisy, t, tokens, map_channels=channels).float()
-    if observed is None or known_weight == 1.0:
+    weigh_known = observed is not None and known_weight != 1.0
+    if not weigh_known and band_weight == 1.0:
         return F.mse_loss(estimate, noise)
-    weight = torch.where(observed >= 0, known_weight, 1.0).to(x0.dtype)
+    weight = torch.ones_like(x0)
+    if weigh_known:
+        weight = torch.where(observed >= 0, known_weight, 1.0).to(x0.dtype)
+    weight[:, BAND_LAYERS] *= band_weight
     return ((estimate - noise).square() * weight).sum() / weight.sum()
 
 
@@ -138,6 +147,7 @@ def train(
     keep_checkpoints: int = 2,
     conditioning: bool | None = None,
     known_weight: float = 1.0,
+    band_weight: float = 1.0,
     weight_decay: float = 1e-2,
     max_grad_norm: float = 1.0,
     progress: bool = True,
@@ -150,7 +160,8 @@ def train(
     Resuming continues bit-exactly from the newest complete checkpoint in ``out_dir`` (same
     config required). ``resume=False`` deletes earlier checkpoints and the loss log of ``out_dir``.
     ``known_weight`` weighs the loss of the voxels the recorded running map had observed (1:
-    plain MSE). ``metadata`` is stored in the final checkpoint's config.json (e.g. the command
+    plain MSE), ``band_weight`` the loss of the robot's height band against the layers
+    outside it. ``metadata`` is stored in the final checkpoint's config.json (e.g. the command
     that ran). ``precision="bfloat16"`` runs the forward pass under autocast (weights,
     gradients and optimizer stay float32). ``init_from``: a checkpoint directory whose weights
     start a fresh run (fine-tuning or a longer schedule after a finished one; ignored when the
@@ -162,6 +173,8 @@ def train(
         raise ValueError(f"unknown precision {precision!r}; choose from {PRECISIONS}")
     if not 0.0 <= known_weight <= 1.0:
         raise ValueError(f"known_weight must lie in [0, 1], got {known_weight}")
+    if not (math.isfinite(band_weight) and band_weight > 0):
+        raise ValueError(f"band_weight must be a finite number > 0, got {band_weight}")
     if isinstance(preset, PredictorConfig):
         config = preset.validate()
     else:
@@ -201,6 +214,7 @@ def train(
         warmup=warmup,
         seed=seed,
         known_weight=known_weight,
+        band_weight=band_weight,
         weight_decay=weight_decay,
         max_grad_norm=max_grad_norm,
         precision=precision,
@@ -226,6 +240,7 @@ def train(
                     tokens,
                     batch.observed,
                     known_weight,
+                    band_weight,
                 )
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
