@@ -34,9 +34,11 @@ ROW_KEYS = (
 
 
 def score_set(predictor, data, steps: int, threshold: float, seed: int) -> dict:
+    from scenesense_explore.predictor.config import VOXEL_SIZE_M
     from scenesense_explore.predictor.evaluation import predict_votes
     from scenesense_explore.predictor.scores import (
         all_scores,
+        band_errors_by_distance,
         best_trivial,
         calibration,
         trivial_scores,
@@ -53,6 +55,9 @@ def score_set(predictor, data, steps: int, threshold: float, seed: int) -> dict:
         "seconds_per_frame": round(seconds, 4),
         "model": all_scores(votes >= threshold, data.gt, data.local_map),
         "calibration": calibration(votes, data.gt, data.local_map, K),
+        "band_by_distance": band_errors_by_distance(
+            votes >= threshold, data.gt, data.local_map, VOXEL_SIZE_M
+        ),
         "trivial": trivial,
         "best_trivial": best_trivial(trivial),
     }
@@ -121,6 +126,29 @@ def table(name: str, result: dict) -> list[str]:
         + ".",
         "",
     ]
+    if "band_by_distance" in result:
+        lines += [*distance_table(result["band_by_distance"]), ""]
+    return lines
+
+
+def distance_table(rows: list[dict]) -> list[str]:
+    """The band's error rates by distance to the nearest observed voxel, as markdown."""
+
+    def cell(value) -> str:
+        return "-" if value is None else f"{value:.3f}"
+
+    lines = [
+        "| distance to the nearest observed voxel | band voxels | false-free | false-occupied |",
+        "|---|---|---|---|",
+    ]
+    for r in rows:
+        span = f"> {r['from_m']:.1f} m"
+        if r["to_m"] is not None:
+            span = f"{r['from_m']:.1f}-{r['to_m']:.1f} m"
+        lines.append(
+            f"| {span} | {r['occupied'] + r['free']:,} | {cell(r['false_free'])} | "
+            f"{cell(r['false_occupied'])} |"
+        )
     return lines
 
 

@@ -17,8 +17,10 @@ from scenesense_explore.mapping.completion import (
 )
 from scenesense_explore.predictor.scores import (
     BAND_LAYERS,
+    band_errors_by_distance,
     best_trivial,
     calibration,
+    distance_to_observed,
     error_rates,
     planner_scores,
     trivial_scores,
@@ -81,6 +83,36 @@ def test_band_and_column_scores():
     assert scores["columns"]["false_free"] == pytest.approx(0.0)  # its column was not
     assert scores["columns"]["occupied"] == 1  # column (4, 4) is resolved: not scored
     assert scores["columns"]["false_occupied"] == pytest.approx(0.0)
+
+
+def test_distance_to_observed_in_metres():
+    local = np.full((2, *SHAPE), UNKNOWN, np.int8)
+    local[0, 0, 0, 5] = FREE
+    dist = distance_to_observed(local, voxel_size=0.1)
+    assert dist[0, 0, 0, 5] == 0.0
+    assert dist[0, 3, 4, 5] == pytest.approx(0.5)  # a 3-4-5 triangle of voxels
+    assert np.isinf(dist[1]).all()  # nothing observed: everything infinitely far
+
+
+def test_band_errors_by_distance_bin_the_unknown_band_voxels():
+    local = np.full((1, *SHAPE), UNKNOWN, np.int8)
+    local[0, 0, :, :] = FREE  # a seen wall of free space at x = 0
+    gt = np.zeros((1, *SHAPE), bool)
+    gt[0, 1, :, BAND_LAYERS] = True  # obstacles 0.1 m from it, all found
+    gt[0, 8, :, BAND_LAYERS] = True  # obstacles 0.8 m from it, all missed
+    pred = np.zeros_like(gt)
+    pred[0, 1] = True
+    rows = band_errors_by_distance(pred, gt, local, voxel_size=0.1, edges_m=(0.2, 0.5, 1.0))
+    assert [(r["from_m"], r["to_m"]) for r in rows] == [
+        (0.0, 0.2),
+        (0.2, 0.5),
+        (0.5, 1.0),
+        (1.0, None),
+    ]
+    assert rows[0]["false_free"] == 0.0 and rows[2]["false_free"] == 1.0
+    assert rows[1]["occupied"] == 0 and rows[1]["false_free"] is None
+    band_unknown = 11 * 12 * (BAND_LAYERS.stop - BAND_LAYERS.start)
+    assert sum(r["occupied"] + r["free"] for r in rows) == band_unknown
 
 
 def test_calibration_counts_each_vote_level():

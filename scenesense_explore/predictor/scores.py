@@ -6,16 +6,19 @@ vote. Plain numpy on (N, 40, 40, 23) grids whose layer 0 is the floor slab."""
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from scipy import ndimage
 
 from scenesense_explore.mapping.completion import TRIVIAL_RULES
 from scenesense_explore.mapping.occupancy import OCCUPIED, UNKNOWN
 from scenesense_explore.predictor.metrics_eval import grid_scores
 
 BAND_LAYERS = slice(2, 11)  # 0.1-1.0 m above the floor: the robot's body (layers 2-10)
+DISTANCE_EDGES_M = (0.2, 0.5, 1.0)  # bins of distance to the nearest observed voxel
 
 
 def error_rates(pred: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> dict[str, Any]:
@@ -60,6 +63,42 @@ def trivial_scores(gt: np.ndarray, local_map: np.ndarray) -> dict[str, dict[str,
     return {
         name: all_scores(rule(local_map), gt, local_map) for name, rule in TRIVIAL_RULES.items()
     }
+
+
+def distance_to_observed(local_map: np.ndarray, voxel_size: float) -> np.ndarray:
+    """Metres from every voxel of (N, 40, 40, 23) maps to the nearest observed one (0 for the
+    observed voxels themselves, inf in a map that observed nothing)."""
+    local_map = np.asarray(local_map)
+    out = np.full(local_map.shape, np.inf, np.float32)
+    for i, grid in enumerate(local_map):
+        unknown = grid == UNKNOWN
+        if not unknown.all():
+            out[i] = ndimage.distance_transform_edt(unknown) * voxel_size
+    return out
+
+
+def band_errors_by_distance(
+    pred: np.ndarray,
+    gt: np.ndarray,
+    local_map: np.ndarray,
+    voxel_size: float,
+    edges_m: tuple[float, ...] = DISTANCE_EDGES_M,
+) -> list[dict[str, Any]]:
+    """Band error rates of the unknown voxels binned by their distance to the nearest observed
+    voxel: how the prediction degrades away from what the robot has seen. Each bin's row has
+    ``from_m``/``to_m`` (None: no upper bound) and the ``error_rates`` of its voxels."""
+    band = (slice(None), slice(None), slice(None), BAND_LAYERS)
+    local_map = np.asarray(local_map)
+    dist = distance_to_observed(local_map, voxel_size)[band]
+    unknown = local_map[band] == UNKNOWN
+    pred, gt = np.asarray(pred)[band], np.asarray(gt)[band]
+    bounds = (0.0, *edges_m, np.inf)
+    rows = []
+    for lo, hi in itertools.pairwise(bounds):
+        mask = unknown & (dist > lo) & (dist <= hi)
+        to_m = None if np.isinf(hi) else hi
+        rows.append({"from_m": lo, "to_m": to_m, **error_rates(pred, gt, mask)})
+    return rows
 
 
 def calibration(vote: np.ndarray, gt: np.ndarray, local_map: np.ndarray, k: int) -> list[dict]:
