@@ -3,7 +3,8 @@ paper preset, and the planner's in-loop call (4 windows x K = 4 in one batch).
 
 The shipped model is timed end to end through ``Predictor.predict``, for one window and for
 the four windows the planner predicts per call (the budget: at most 0.5 s on 2 threads), in
-its own number format and in both float32 and bfloat16 (autocast); the
+its own number format and in both float32 and bfloat16 (a copy with bfloat16 weights,
+against autocast over the float32 weights as before, through the sampling loop alone); the
 unconditional ``lean`` preset at 6 steps (the model shipped before ``lean-map``) is timed the
 same way beside it. The paper preset (conditional, DDPM, 30 steps, guidance 3: a batch of 2K
 per step) runs with random weights (latency does not depend on them) and is timed as its
@@ -62,6 +63,29 @@ def time_predict(
     return float(np.median(times))
 
 
+def time_denoiser(predictor: Predictor, denoiser, precision: str, repeats: int) -> float:
+    """Median seconds of the sampling loop alone on ``WINDOWS`` maps x K = 4 (after two
+    warm-up runs): the bfloat16 cast copy of ``Predictor.denoiser`` against autocast over the
+    float32 weights, the way bfloat16 ran before it."""
+    maps = np.stack([local_map(i) for i in range(WINDOWS)])
+    observed = torch.from_numpy(np.ascontiguousarray(to_model_layout(maps)))
+    observed = observed.repeat_interleave(K, dim=0)
+    config = predictor.config
+    times = []
+    for i in range(repeats + 2):
+        t0 = time.perf_counter()
+        sample_occupancy(
+            denoiser,
+            observed,
+            sampler=config.sampler,
+            steps=config.steps,
+            generator=torch.Generator().manual_seed(i),
+            precision=precision,
+        )
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times[2:]))
+
+
 def time_paper(timed_steps: int = 2) -> dict:
     """Paper preset: encoder seconds, seconds per guided step, and the 30-step total."""
     predictor = Predictor.from_config(preset("paper"), seed=0, device="cpu")
@@ -108,6 +132,8 @@ def main(repeats: int = 10) -> dict:
     # the same model in both number formats (the shipped config names one of them)
     windows_fp32_s = time_predict(lean, repeats, windows=WINDOWS, precision="float32")
     windows_bf16_s = time_predict(lean, repeats, windows=WINDOWS, precision="bfloat16")
+    cast_s = time_denoiser(lean, lean.denoiser("bfloat16"), "bfloat16", repeats)
+    autocast_s = time_denoiser(lean, lean.model, "bfloat16", repeats)
     before = Predictor.from_config(preset("lean"), seed=0, device="cpu")
     before_windows_s = time_predict(before, repeats, windows=WINDOWS)
     # Also on one thread: when other processes share the two cores, torch's spinning worker
@@ -130,6 +156,9 @@ def main(repeats: int = 10) -> dict:
         "four_windows_k4_float32_s": round(windows_fp32_s, 3),
         "four_windows_k4_bfloat16_s": round(windows_bf16_s, 3),
         "bfloat16_speedup": round(windows_fp32_s / windows_bf16_s, 2),
+        "four_windows_loop_bfloat16_cast_s": round(cast_s, 3),
+        "four_windows_loop_bfloat16_autocast_s": round(autocast_s, 3),
+        "cast_speedup_over_autocast": round(autocast_s / cast_s, 2),
         "default_precision": lean.config.precision,
         "budget_s": BUDGET_S,
         "within_budget": windows_s <= BUDGET_S,

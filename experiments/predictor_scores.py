@@ -172,17 +172,24 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     predictor = Predictor.load(args.checkpoint)
     if args.reuse_validation:
-        chosen = json.loads((args.out / "validation.json").read_text())["chosen"]
+        record = json.loads((args.out / "validation.json").read_text())
     else:
         chosen, grid = choose_on_validation(predictor, load_eval_data(args.val), args.seed)
         record = {"chosen": chosen, "grid": grid}
         (args.out / "validation.json").write_text(json.dumps(record, indent=2))
+    chosen = record["chosen"]
+    if "grid" in record:
+        steps = tuple(sorted({r["steps"] for r in record["grid"]}))
+        thresholds = tuple(sorted({r["threshold"] for r in record["grid"]}))
+        searched = f"grid of steps {steps} x thresholds {thresholds} in `validation.json`"
+    else:  # a choice made elsewhere (experiments/predictor_select.py), recorded by hand
+        searched = f"chosen in `{record['selection']}`"
     lines = [
         "# Predictor scores against trivial rules",
         "",
         f"Chosen on validation ({args.val}): {chosen['steps']} sampler steps, vote >= "
-        f"{chosen['threshold']} (grid of steps {STEPS} x thresholds {THRESHOLDS} in "
-        "`validation.json`). Test and generalisation sets scored once with that choice.",
+        f"{chosen['threshold']} ({searched}). Test and generalisation sets scored once with "
+        "that choice.",
         "",
     ]
     sets = {"test": args.test, **{p.name: p for p in args.general}}

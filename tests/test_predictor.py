@@ -502,6 +502,30 @@ def test_bfloat16_prediction_keeps_observed_space_and_is_close_to_float32(seed):
         predictor.predict(local_map, k=1, precision="half")
 
 
+def test_bfloat16_denoiser_is_a_cached_cast_copy_matching_autocast():
+    predictor = Predictor.from_config(TINY_MAP, seed=0, device="cpu")
+    assert predictor.denoiser("float32") is predictor.model
+    half = predictor.denoiser("bfloat16")
+    assert half is predictor.denoiser("bfloat16") and half is not predictor.model
+    assert all(p.dtype == torch.bfloat16 for p in half.parameters())
+    assert all(p.dtype == torch.float32 for p in predictor.model.parameters())
+    observed = torch.from_numpy(np.ascontiguousarray(to_model_layout(random_map(3))))[None]
+    kw = dict(sampler="dpmsolver++", steps=4)
+    cast = sample_occupancy(half, observed, generator=torch.Generator().manual_seed(0), **kw)
+    amp = sample_occupancy(
+        predictor.model,
+        observed,
+        generator=torch.Generator().manual_seed(0),
+        precision="bfloat16",
+        **kw,
+    )
+    assert cast.dtype == torch.float32 and ((cast > 0) == (amp > 0)).float().mean() > 0.9
+    with pytest.raises(ValueError, match="weights are bfloat16"):
+        sample_occupancy(half, observed, generator=torch.Generator(), precision="float32", **kw)
+    with pytest.raises(ValueError, match="precision"):
+        predictor.denoiser("float16")
+
+
 def test_inference_defaults_change_after_training_but_not_the_architecture(tmp_path):
     from scenesense_explore.predictor.checkpoint import set_inference_defaults
 

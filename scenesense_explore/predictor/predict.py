@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -14,7 +15,13 @@ import torch
 from scenesense_explore.mapping import UNKNOWN, OccupancyMap
 from scenesense_explore.predictor.calibration import METADATA_KEY, VoteCalibration
 from scenesense_explore.predictor.checkpoint import load_checkpoint
-from scenesense_explore.predictor.config import DEFAULT_STEPS, GRID_SHAPE, SAMPLERS, PredictorConfig
+from scenesense_explore.predictor.config import (
+    DEFAULT_STEPS,
+    GRID_SHAPE,
+    PRECISIONS,
+    SAMPLERS,
+    PredictorConfig,
+)
 from scenesense_explore.predictor.encoder import subsample_points
 from scenesense_explore.predictor.model import (
     OccupancyDenoiser,
@@ -140,6 +147,8 @@ class Predictor:
             # oneDNN convolutions prefer NHWC (measured: a few per cent per lean prediction).
             self.model.to(memory_format=torch.channels_last)
         self.config: PredictorConfig = model.config
+        # the denoiser by number format; bfloat16 is a cast copy made on first use
+        self._denoisers: dict[str, OccupancyDenoiser] = {"float32": self.model}
         self.metadata = metadata or {}
         table = self.metadata.get(METADATA_KEY)
         # the vote -> probability table fitted on validation (`calibrate`), if the model has one
@@ -175,6 +184,18 @@ class Predictor:
         if self.calibration is None:
             return vote
         return np.where(observed, vote, self.calibration(vote)).astype(np.float32)
+
+    def denoiser(self, precision: str | None = None) -> OccupancyDenoiser:
+        """The denoiser in a number format (default: the config's). bfloat16 is a copy whose
+        weights are cast once, which skips autocast's cast of every weight at every step
+        (``benchmarks/predictor.py``); it is made from ``model`` on first use, so change the
+        weights before predicting, not after."""
+        precision = precision or self.config.precision
+        if precision not in PRECISIONS:
+            raise ValueError(f"unknown precision {precision!r}; choose from {PRECISIONS}")
+        if precision not in self._denoisers:
+            self._denoisers[precision] = copy.deepcopy(self.model).to(torch.bfloat16)
+        return self._denoisers[precision]
 
     @property
     def conditional(self) -> bool:
@@ -245,7 +266,7 @@ class Predictor:
         if clouds is not None and guidance > 0 and any(c is not None and len(c) for c in clouds):
             tokens = self._encode(clouds, seed, generator).repeat_interleave(k, dim=0)
         x = sample_occupancy(
-            self.model,
+            self.denoiser(precision),
             observed,
             sampler=sampler,
             steps=steps,
@@ -253,7 +274,6 @@ class Predictor:
             tokens=tokens,
             guidance=guidance,
             inpaint=inpaint,
-            precision=precision,
         )
         samples = from_model_layout((x > 0).cpu().numpy()).reshape(len(maps), k, *GRID_SHAPE)
         vote = samples.mean(axis=1, dtype=np.float32)

@@ -109,11 +109,20 @@ def sample_occupancy(
     noise level; after the last step the clean observed values are written back, so observed space
     is never changed. ``map_input`` models also read the observation at every step.
     ``inpaint=False`` (the paper's ablation only) ignores the observation. ``precision``
-    (default: the model config's) is the denoiser's number format; the loop stays float32.
+    (default: the model config's) is the denoiser's number format: a float32 model runs under
+    autocast in bfloat16, a model whose weights are bfloat16 (``Predictor.denoiser``) runs as
+    it is. The loop itself stays float32.
     """
-    precision = precision or model.config.precision
+    # a denoiser without parameters (an exact one, in tests) counts as float32
+    weights = next(model.parameters(), torch.empty(0)).dtype
+    precision = precision or ("bfloat16" if weights == torch.bfloat16 else model.config.precision)
     if precision not in PRECISIONS:
         raise ValueError(f"unknown precision {precision!r}; choose from {PRECISIONS}")
+    if weights == torch.bfloat16 and precision != "bfloat16":
+        raise ValueError(f"this denoiser's weights are bfloat16: it cannot run in {precision}")
+    if weights not in (torch.float32, torch.bfloat16):
+        raise ValueError(f"denoiser weights must be float32 or bfloat16, got {weights}")
+    autocast_precision = precision if weights == torch.float32 else "float32"
     scheduler = make_scheduler(model.config.schedule, sampler)
     device = observed.device
     with warnings.catch_warnings():
@@ -124,16 +133,21 @@ def sample_occupancy(
     clean = torch.where(observed == 1, 1.0, -1.0)
     shape, batch = observed.shape, observed.shape[0]
     x = torch.randn(shape, generator=generator, device=device) * scheduler.init_noise_sigma
+    # the denoiser's inputs in its weights' number format and, on the CPU, its NHWC layout
+    layout = torch.channels_last if device.type == "cpu" else torch.contiguous_format
     tokens = _guidance_tokens(model, tokens, guidance)
+    if tokens is not None:
+        tokens = tokens.to(weights)
     map_channels = None
     if model.config.map_input:  # the ablation without inpainting observes nothing
         map_channels = model.map_channels(observed if inpaint else torch.full_like(observed, -1))
+        map_channels = map_channels.to(weights, memory_format=layout)
     for t in scheduler.timesteps:
         if inpaint:
             noise = torch.randn(shape, generator=generator, device=device)
             x = torch.where(known, scheduler.add_noise(clean, noise, t.expand(batch)), x)
-        model_x = scheduler.scale_model_input(x, t)
-        with autocast(device, precision):
+        model_x = scheduler.scale_model_input(x, t).to(weights, memory_format=layout)
+        with autocast(device, autocast_precision):
             eps = _guided_noise(model, model_x, t, tokens, guidance, map_channels)
         x = scheduler.step(eps.float(), t, x, generator=generator).prev_sample
     return torch.where(known, clean, x) if inpaint else x
