@@ -33,7 +33,7 @@ def score_checkpoint(path: Path, data, steps_grid, seed: int) -> dict:
         "preset": predictor.config.name,
         "training": {
             k: predictor.metadata.get(k)
-            for k in ("steps", "known_weight", "train_samples", "wall_s", "data_dir")
+            for k in ("steps", "known_weight", "band_weight", "train_samples", "wall_s", "data_dir")
         },
         "best": best,
         "calibration_at_best_steps": calibrations[best["steps"]],

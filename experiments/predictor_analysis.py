@@ -1,0 +1,210 @@
+"""Where a predictor's errors lie, on the validation split only: the band's false-free and
+false-occupied rates by distance to the nearest observed voxel, and what a soft vote (the mean
+of the K samples' continuous final values instead of the share of them above 0) would change
+in F1 and calibration. Reads no test data, so it can run after the test split was scored.
+
+    python experiments/predictor_analysis.py --val runs/data/val --stride 2 \\
+        --out experiments/results/predictor_v3/analysis
+
+writes ``analysis.json``, ``analysis.md`` and ``analysis.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from predictor_scores import distance_table
+
+K = 4
+THRESHOLDS = (0.3, 0.4, 0.5, 0.6, 0.7)
+SOFT_BINS = 10  # reliability of the soft vote in tenths
+
+
+def sample_votes(predictor, local_maps: np.ndarray, seed: int, batch: int = 8):
+    """Hard votes (share of the K samples > 0) and soft votes (mean of (x + 1) / 2) of every
+    map, with the same seeds as ``evaluation.predict_votes``."""
+    import torch
+    from tqdm.auto import tqdm
+
+    from scenesense_explore.predictor.model import from_model_layout, to_model_layout
+    from scenesense_explore.predictor.sampling import sample_occupancy
+
+    hard = np.empty(local_maps.shape, np.float32)
+    soft = np.empty(local_maps.shape, np.float32)
+    for start in tqdm(range(0, len(local_maps), batch), desc="predict"):
+        maps = local_maps[start : start + batch]
+        observed = torch.from_numpy(np.ascontiguousarray(to_model_layout(maps)))
+        x = sample_occupancy(
+            predictor.denoiser(),
+            observed.repeat_interleave(K, dim=0),
+            sampler=predictor.config.sampler,
+            steps=predictor.config.steps,
+            generator=torch.Generator().manual_seed(seed + start),
+        )
+        x = from_model_layout(x.numpy()).reshape(len(maps), K, *maps.shape[1:])
+        hard[start : start + len(maps)] = (x > 0).mean(axis=1)
+        soft[start : start + len(maps)] = ((x.clip(-1, 1) + 1) / 2).mean(axis=1)
+    return hard, soft
+
+
+def soft_reliability(soft: np.ndarray, gt: np.ndarray, local_map: np.ndarray) -> list[dict]:
+    """Share truly occupied of the band's unknown voxels per tenth of the soft vote."""
+    from scenesense_explore.mapping import UNKNOWN
+    from scenesense_explore.predictor.scores import BAND_LAYERS
+
+    band = local_map[..., BAND_LAYERS] == UNKNOWN
+    values, truth = soft[..., BAND_LAYERS][band], gt[..., BAND_LAYERS][band]
+    level = np.minimum((values * SOFT_BINS).astype(int), SOFT_BINS - 1)
+    rows = []
+    for i in range(SOFT_BINS):
+        sel = level == i
+        share = float(truth[sel].mean()) if sel.any() else None
+        rows.append({"from": i / SOFT_BINS, "voxels": int(sel.sum()), "occupied_share": share})
+    return rows
+
+
+def analyse(predictor, data, seed: int) -> dict:
+    from scenesense_explore.predictor.config import VOXEL_SIZE_M
+    from scenesense_explore.predictor.scores import (
+        all_scores,
+        band_errors_by_distance,
+        calibration,
+    )
+
+    hard, soft = sample_votes(predictor, data.local_map, seed)
+
+    def summary(votes: np.ndarray, threshold: float) -> dict:
+        scores = all_scores(votes >= threshold, data.gt, data.local_map)
+        return {
+            "threshold": threshold,
+            "f1_unobserved": scores["f1_unobserved"],
+            "band_false_free": scores["band"]["false_free"],
+            "band_false_occupied": scores["band"]["false_occupied"],
+        }
+
+    return {
+        "frames": len(data.gt),
+        "steps": predictor.config.steps,
+        "precision": predictor.config.precision,
+        "by_distance": band_errors_by_distance(hard >= 0.5, data.gt, data.local_map, VOXEL_SIZE_M),
+        "hard": [summary(hard, t) for t in THRESHOLDS],
+        "soft": [summary(soft, t) for t in THRESHOLDS],
+        "hard_calibration": calibration(hard, data.gt, data.local_map, K),
+        "soft_calibration": soft_reliability(soft, data.gt, data.local_map),
+    }
+
+
+def markdown(result: dict, title: str) -> str:
+    lines = [
+        f"# {title}",
+        "",
+        f"{result['frames']} validation frames, K = {K}, {result['steps']} steps in "
+        f"{result['precision']}. The band's unknown voxels at vote >= 0.5, by distance to the "
+        "nearest voxel the map observed:",
+        "",
+        *distance_table(result["by_distance"]),
+        "",
+        "Hard vote (share of samples occupied) against soft vote (mean of the samples' "
+        "continuous values), F1 on the unobserved part / band false-free / band "
+        "false-occupied:",
+        "",
+        "| threshold | hard | soft |",
+        "|---|---|---|",
+    ]
+    for h, s in zip(result["hard"], result["soft"], strict=True):
+
+        def cell(row: dict) -> str:
+            return (
+                f"{row['f1_unobserved']:.3f} / {row['band_false_free']:.3f} / "
+                f"{row['band_false_occupied']:.3f}"
+            )
+
+        lines.append(f"| {h['threshold']:.1f} | {cell(h)} | {cell(s)} |")
+    lines += [
+        "",
+        "Soft-vote reliability (share truly occupied per tenth): "
+        + ", ".join(
+            f"{r['from']:.1f}: {r['occupied_share']:.2f} ({r['voxels']:,})"
+            for r in result["soft_calibration"]
+            if r["occupied_share"] is not None
+        )
+        + ".",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def plot(result: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.8))
+    rows = result["by_distance"]
+    labels = [
+        f"> {r['from_m']:.1f}" if r["to_m"] is None else f"{r['from_m']:.1f}-{r['to_m']:.1f}"
+        for r in rows
+    ]
+    x = np.arange(len(rows))
+    left.bar(x - 0.2, [r["false_free"] or 0 for r in rows], 0.4, label="false-free")
+    left.bar(x + 0.2, [r["false_occupied"] or 0 for r in rows], 0.4, label="false-occupied")
+    left.axhline(0.15, color="C0", ls=":", lw=1)
+    left.axhline(0.10, color="C1", ls=":", lw=1)
+    for i, r in enumerate(rows):
+        left.text(i, 0.97, f"{(r['occupied'] + r['free']) / 1e3:.0f}k", ha="center", va="top")
+    left.set_xticks(x, labels)
+    left.set(xlabel="distance to the nearest observed voxel (m)", ylabel="rate", ylim=(0, 1))
+    left.set_title("band errors at vote >= 0.5 (goals dotted)", fontsize=10)
+    left.legend(loc="upper left")
+    hard = [c for c in result["hard_calibration"] if c["occupied_share"] is not None]
+    soft = [c for c in result["soft_calibration"] if c["occupied_share"] is not None]
+    right.plot([0, 1], [0, 1], color="0.7", lw=1)
+    right.plot([c["vote"] for c in hard], [c["occupied_share"] for c in hard], "o-", label="hard")
+    right.plot(
+        [c["from"] + 0.5 / SOFT_BINS for c in soft],
+        [c["occupied_share"] for c in soft],
+        "s-",
+        label="soft",
+    )
+    right.set(xlabel="vote", ylabel="share truly occupied", xlim=(0, 1), ylim=(0, 1))
+    right.set_title("reliability in the band's unknown voxels", fontsize=10)
+    right.legend(loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main() -> None:
+    from scenesense_explore.predictor import Predictor, load_eval_data
+    from scenesense_explore.predictor.evaluation import EvalData
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--val", type=Path, required=True)
+    parser.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped one")
+    parser.add_argument("--stride", type=int, default=2, help="analyse every n-th frame")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    predictor = Predictor.load(args.checkpoint)
+    full = load_eval_data(args.val)
+    data = EvalData(full.local_map[:: args.stride], full.gt[:: args.stride], None)
+    result = analyse(predictor, data, args.seed)
+    result.update(val=str(args.val), stride=args.stride, checkpoint=str(args.checkpoint))
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "analysis.json").write_text(json.dumps(result, indent=2))
+    text = markdown(result, "Where the predictor's errors lie (validation)")
+    (args.out / "analysis.md").write_text(text)
+    plot(result, args.out / "analysis.png")
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
