@@ -150,7 +150,8 @@ def plot(result: dict, path: Path) -> None:
     fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.8))
     rows = result["by_distance"]
     labels = [
-        f"> {r['from_m']:.1f}" if r["to_m"] is None else f"{r['from_m']:.1f}-{r['to_m']:.1f}"
+        (f"> {r['from_m']:.1f}" if r["to_m"] is None else f"{r['from_m']:.1f}-{r['to_m']:.1f}")
+        + f"\n{(r['occupied'] + r['free']) / 1e3:.0f}k voxels"
         for r in rows
     ]
     x = np.arange(len(rows))
@@ -158,8 +159,6 @@ def plot(result: dict, path: Path) -> None:
     left.bar(x + 0.2, [r["false_occupied"] or 0 for r in rows], 0.4, label="false-occupied")
     left.axhline(0.15, color="C0", ls=":", lw=1)
     left.axhline(0.10, color="C1", ls=":", lw=1)
-    for i, r in enumerate(rows):
-        left.text(i, 0.97, f"{(r['occupied'] + r['free']) / 1e3:.0f}k", ha="center", va="top")
     left.set_xticks(x, labels)
     left.set(xlabel="distance to the nearest observed voxel (m)", ylabel="rate", ylim=(0, 1))
     left.set_title("band errors at vote >= 0.5 (goals dotted)", fontsize=10)
@@ -197,7 +196,8 @@ def main() -> None:
     full = load_eval_data(args.val)
     data = EvalData(full.local_map[:: args.stride], full.gt[:: args.stride], None)
     result = analyse(predictor, data, args.seed)
-    result.update(val=str(args.val), stride=args.stride, checkpoint=str(args.checkpoint))
+    checkpoint = str(args.checkpoint or "the shipped default")
+    result.update(val=str(args.val), stride=args.stride, checkpoint=checkpoint)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "analysis.json").write_text(json.dumps(result, indent=2))
     text = markdown(result, "Where the predictor's errors lie (validation)")

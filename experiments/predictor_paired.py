@@ -1,0 +1,123 @@
+"""Paired comparison of predictor checkpoints on the validation split, with confidence
+intervals: every checkpoint predicts the same frames with the same seeds (K = 4, its own steps
+and precision, vote >= 0.5), and the differences to the first one in F1 on the unobserved part
+and in the band's false-free / false-occupied rates get 95 % intervals from resampling whole
+houses (the split's shards) and single frames, 2,000 times each.
+
+    python experiments/predictor_paired.py --val runs/data/val --stride 2 \\
+        --checkpoint v3=scenesense_explore/predictor/weights --checkpoint ft=runs/ft/model \\
+        --out experiments/results/predictor_v3/finetune/paired.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+K = 4
+THRESHOLD = 0.5
+RESAMPLES = 2000
+COUNTS = ("tp", "fp", "fn", "band_tp", "band_fp", "band_fn", "band_tn")
+
+
+def frame_counts(votes: np.ndarray, gt: np.ndarray, local_map: np.ndarray) -> dict:
+    """Per-frame confusion counts over the unknown voxels (whole crop and band)."""
+    from scenesense_explore.mapping import UNKNOWN
+    from scenesense_explore.predictor.scores import BAND_LAYERS
+
+    pred, unknown, axes = votes >= THRESHOLD, local_map == UNKNOWN, (1, 2, 3)
+    band = (Ellipsis, BAND_LAYERS)
+    bp, bg, bu = pred[band], gt[band], unknown[band]
+    return {
+        "tp": (pred & gt & unknown).sum(axes),
+        "fp": (pred & ~gt & unknown).sum(axes),
+        "fn": (~pred & gt & unknown).sum(axes),
+        "band_tp": (bp & bg & bu).sum(axes),
+        "band_fp": (bp & ~bg & bu).sum(axes),
+        "band_fn": (~bp & bg & bu).sum(axes),
+        "band_tn": (~bp & ~bg & bu).sum(axes),
+    }
+
+
+def pooled(counts: dict, idx: np.ndarray) -> np.ndarray:
+    """(F1 unobserved, band false-free, band false-occupied) of the frames ``idx``."""
+    tp, fp, fn, btp, bfp, bfn, btn = (counts[k][idx].sum() for k in COUNTS)
+    return np.array([2 * tp / (2 * tp + fp + fn), bfn / (btp + bfn), bfp / (bfp + btn)])
+
+
+def paired_intervals(base: dict, other: dict, house: np.ndarray, seed: int = 0) -> dict:
+    """The difference other - base and its 95 % intervals over houses and over frames."""
+    rng = np.random.default_rng(seed)
+    n = len(house)
+    groups = [np.flatnonzero(house == h) for h in np.unique(house)]
+    by_frame, by_house = [], []
+    for _ in range(RESAMPLES):
+        idx = rng.integers(0, n, n)
+        by_frame.append(pooled(other, idx) - pooled(base, idx))
+        idx = np.concatenate([groups[i] for i in rng.integers(0, len(groups), len(groups))])
+        by_house.append(pooled(other, idx) - pooled(base, idx))
+    names = ("f1_unobserved", "band_false_free", "band_false_occupied")
+    delta = pooled(other, np.arange(n)) - pooled(base, np.arange(n))
+    out = {}
+    for i, name in enumerate(names):
+        out[name] = {
+            "delta": round(float(delta[i]), 4),
+            "house_ci95": np.percentile([d[i] for d in by_house], [2.5, 97.5]).round(4).tolist(),
+            "frame_ci95": np.percentile([d[i] for d in by_frame], [2.5, 97.5]).round(4).tolist(),
+        }
+    return out
+
+
+def main() -> None:
+    from scenesense_explore.predictor import Predictor, load_eval_data
+    from scenesense_explore.predictor.data import read_shard, shard_paths
+    from scenesense_explore.predictor.evaluation import EvalData, predict_votes
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--val", type=Path, required=True)
+    parser.add_argument("--checkpoint", action="append", required=True, help="NAME=PATH")
+    parser.add_argument("--stride", type=int, default=2, help="score every n-th frame")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    if len(args.checkpoint) < 2:
+        parser.error("give at least two --checkpoint NAME=PATH (the first is the reference)")
+    full = load_eval_data(args.val)
+    shards = shard_paths(args.val)
+    house = np.concatenate([np.full(len(read_shard(p)["gt"]), i) for i, p in enumerate(shards)])
+    data = EvalData(full.local_map[:: args.stride], full.gt[:: args.stride], None)
+    house = house[:: args.stride]
+    counts, scores = {}, {}
+    for item in args.checkpoint:
+        name, path = item.split("=", 1)
+        votes = predict_votes(Predictor.load(path), data, k=K, seed=args.seed)
+        counts[name] = frame_counts(votes, data.gt, data.local_map)
+        scores[name] = dict(
+            zip(
+                ("f1_unobserved", "band_false_free", "band_false_occupied"),
+                pooled(counts[name], np.arange(len(house))).round(4).tolist(),
+                strict=True,
+            )
+        )
+    names = list(counts)
+    result = {
+        "val": str(args.val),
+        "stride": args.stride,
+        "frames": len(house),
+        "houses": len(np.unique(house)),
+        "threshold": THRESHOLD,
+        "checkpoints": dict(item.split("=", 1) for item in args.checkpoint),
+        "scores": scores,
+        "against": names[0],
+        "differences": {n: paired_intervals(counts[names[0]], counts[n], house) for n in names[1:]},
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2))
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
