@@ -12,6 +12,7 @@ writes ``analysis.json``, ``analysis.md`` and ``analysis.png``.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 from pathlib import Path
@@ -70,6 +71,40 @@ def soft_reliability(soft: np.ndarray, gt: np.ndarray, local_map: np.ndarray) ->
     return rows
 
 
+def calibration_by_distance(hard: np.ndarray, gt: np.ndarray, local_map: np.ndarray) -> list:
+    """Share truly occupied per (distance bin, vote level) in the band's unknown voxels: would
+    a calibration that also knows the distance to what was seen help?"""
+    from scenesense_explore.mapping import UNKNOWN
+    from scenesense_explore.predictor.config import VOXEL_SIZE_M
+    from scenesense_explore.predictor.scores import (
+        BAND_LAYERS,
+        DISTANCE_EDGES_M,
+        distance_to_observed,
+    )
+
+    band = local_map[..., BAND_LAYERS] == UNKNOWN
+    dist = distance_to_observed(local_map, VOXEL_SIZE_M)[..., BAND_LAYERS][band]
+    level = np.rint(hard[..., BAND_LAYERS][band] * K).astype(int)
+    truth = gt[..., BAND_LAYERS][band]
+    bounds = (0.0, *DISTANCE_EDGES_M, np.inf)
+    rows = []
+    for lo, hi in itertools.pairwise(bounds):
+        near = (dist > lo) & (dist <= hi)
+        for v in range(K + 1):
+            sel = near & (level == v)
+            share = float(truth[sel].mean()) if sel.any() else None
+            rows.append(
+                {
+                    "from_m": lo,
+                    "to_m": None if np.isinf(hi) else hi,
+                    "vote": v / K,
+                    "voxels": int(sel.sum()),
+                    "occupied_share": share,
+                }
+            )
+    return rows
+
+
 def analyse(predictor, data, seed: int) -> dict:
     from scenesense_explore.predictor.config import VOXEL_SIZE_M
     from scenesense_explore.predictor.scores import (
@@ -98,6 +133,7 @@ def analyse(predictor, data, seed: int) -> dict:
         "soft": [summary(soft, t) for t in THRESHOLDS],
         "hard_calibration": calibration(hard, data.gt, data.local_map, K),
         "soft_calibration": soft_reliability(soft, data.gt, data.local_map),
+        "calibration_by_distance": calibration_by_distance(hard, data.gt, data.local_map),
     }
 
 
@@ -137,7 +173,23 @@ def markdown(result: dict, title: str) -> str:
         )
         + ".",
         "",
+        "Share truly occupied per vote level and distance to the nearest observed voxel "
+        "(voxels in brackets):",
+        "",
+        "| distance | " + " | ".join(f"vote {v / K:.2f}" for v in range(K + 1)) + " |",
+        "|---|" + "---|" * (K + 1),
     ]
+    by_distance = result["calibration_by_distance"]
+    for start in range(0, len(by_distance), K + 1):
+        row = by_distance[start : start + K + 1]
+        lo, hi = row[0]["from_m"], row[0]["to_m"]
+        span = f"> {lo:.1f} m" if hi is None else f"{lo:.1f}-{hi:.1f} m"
+        cells = [
+            "-" if r["occupied_share"] is None else f"{r['occupied_share']:.2f} ({r['voxels']:,})"
+            for r in row
+        ]
+        lines.append(f"| {span} | " + " | ".join(cells) + " |")
+    lines.append("")
     return "\n".join(lines)
 
 
