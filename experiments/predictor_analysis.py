@@ -105,7 +105,50 @@ def calibration_by_distance(hard: np.ndarray, gt: np.ndarray, local_map: np.ndar
     return rows
 
 
-def analyse(predictor, data, seed: int) -> dict:
+def distance_aware_decision(
+    hard: np.ndarray, gt: np.ndarray, local_map: np.ndarray, house: np.ndarray
+) -> dict:
+    """Would reading the distance help a planner? Two-fold over houses: the share occupied per
+    (distance bin, vote level) of all unknown voxels is fitted on one half of the houses and a
+    voxel of the other half is called occupied where it is >= 0.5 (an empty cell: vote >= 0.5).
+    Scored on all frames against plain vote >= 0.5."""
+    from scenesense_explore.mapping import UNKNOWN
+    from scenesense_explore.predictor.config import VOXEL_SIZE_M
+    from scenesense_explore.predictor.scores import (
+        DISTANCE_EDGES_M,
+        all_scores,
+        distance_to_observed,
+    )
+
+    unknown = local_map == UNKNOWN
+    bins = np.digitize(distance_to_observed(local_map, VOXEL_SIZE_M), DISTANCE_EDGES_M, right=True)
+    level = np.rint(hard * K).astype(int)
+    cell = bins * (K + 1) + level  # one index per (distance bin, vote level)
+    cells = (len(DISTANCE_EDGES_M) + 1) * (K + 1)
+    default = (np.arange(cells) % (K + 1)) >= K / 2  # vote >= 0.5
+    pred = hard >= 0.5
+    fold = np.isin(house, np.unique(house)[::2])
+    for fit in (fold, ~fold):
+        mask = unknown[fit]
+        counts = np.bincount(cell[fit][mask], minlength=cells)
+        occupied = np.bincount(cell[fit][mask], weights=gt[fit][mask], minlength=cells)
+        share = np.divide(occupied, counts, out=np.zeros(cells), where=counts > 0)
+        rule = np.where(counts > 0, share >= 0.5, default)
+        apply = ~fit
+        pred[apply] = np.where(unknown[apply], rule[cell[apply]], pred[apply])
+
+    def summary(p: np.ndarray) -> dict:
+        scores = all_scores(p, gt, local_map)
+        return {
+            "f1_unobserved": scores["f1_unobserved"],
+            "band_false_free": scores["band"]["false_free"],
+            "band_false_occupied": scores["band"]["false_occupied"],
+        }
+
+    return {"vote_0.5": summary(hard >= 0.5), "distance_aware": summary(pred)}
+
+
+def analyse(predictor, data, seed: int, house: np.ndarray) -> dict:
     from scenesense_explore.predictor.config import VOXEL_SIZE_M
     from scenesense_explore.predictor.scores import (
         all_scores,
@@ -134,6 +177,7 @@ def analyse(predictor, data, seed: int) -> dict:
         "hard_calibration": calibration(hard, data.gt, data.local_map, K),
         "soft_calibration": soft_reliability(soft, data.gt, data.local_map),
         "calibration_by_distance": calibration_by_distance(hard, data.gt, data.local_map),
+        "distance_aware_decision": distance_aware_decision(hard, data.gt, data.local_map, house),
     }
 
 
@@ -189,7 +233,19 @@ def markdown(result: dict, title: str) -> str:
             for r in row
         ]
         lines.append(f"| {span} | " + " | ".join(cells) + " |")
-    lines.append("")
+    decision = result["distance_aware_decision"]
+    lines += [
+        "",
+        "Calling a voxel occupied where the share above (fitted on half of the houses, applied "
+        "to the other half, both ways) is >= 0.5, against vote >= 0.5: "
+        + "; ".join(
+            f"{name}: F1 {d['f1_unobserved']:.3f}, band false-free {d['band_false_free']:.3f}, "
+            f"false-occupied {d['band_false_occupied']:.3f}"
+            for name, d in decision.items()
+        )
+        + ".",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -235,6 +291,7 @@ def plot(result: dict, path: Path) -> None:
 
 def main() -> None:
     from scenesense_explore.predictor import Predictor, load_eval_data
+    from scenesense_explore.predictor.data import read_shard, shard_paths
     from scenesense_explore.predictor.evaluation import EvalData
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -247,7 +304,9 @@ def main() -> None:
     predictor = Predictor.load(args.checkpoint)
     full = load_eval_data(args.val)
     data = EvalData(full.local_map[:: args.stride], full.gt[:: args.stride], None)
-    result = analyse(predictor, data, args.seed)
+    shards = shard_paths(args.val)
+    house = np.concatenate([np.full(len(read_shard(p)["gt"]), i) for i, p in enumerate(shards)])
+    result = analyse(predictor, data, args.seed, house[:: args.stride])
     checkpoint = str(args.checkpoint or "the shipped default")
     result.update(val=str(args.val), stride=args.stride, checkpoint=checkpoint)
     args.out.mkdir(parents=True, exist_ok=True)
