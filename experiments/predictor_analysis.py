@@ -21,6 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
+from predictor_paired import shard_houses
 from predictor_scores import distance_table
 
 K = 4
@@ -105,6 +106,18 @@ def calibration_by_distance(hard: np.ndarray, gt: np.ndarray, local_map: np.ndar
     return rows
 
 
+def planner_summary(pred: np.ndarray, gt: np.ndarray, local_map: np.ndarray) -> dict:
+    """F1 on the unobserved part and the band's false-free and false-occupied rates."""
+    from scenesense_explore.predictor.scores import all_scores
+
+    scores = all_scores(pred, gt, local_map)
+    return {
+        "f1_unobserved": scores["f1_unobserved"],
+        "band_false_free": scores["band"]["false_free"],
+        "band_false_occupied": scores["band"]["false_occupied"],
+    }
+
+
 def distance_aware_decision(
     hard: np.ndarray, gt: np.ndarray, local_map: np.ndarray, house: np.ndarray
 ) -> dict:
@@ -116,7 +129,6 @@ def distance_aware_decision(
     from scenesense_explore.predictor.config import VOXEL_SIZE_M
     from scenesense_explore.predictor.scores import (
         DISTANCE_EDGES_M,
-        all_scores,
         distance_to_observed,
     )
 
@@ -137,21 +149,15 @@ def distance_aware_decision(
         apply = ~fit
         pred[apply] = np.where(unknown[apply], rule[cell[apply]], pred[apply])
 
-    def summary(p: np.ndarray) -> dict:
-        scores = all_scores(p, gt, local_map)
-        return {
-            "f1_unobserved": scores["f1_unobserved"],
-            "band_false_free": scores["band"]["false_free"],
-            "band_false_occupied": scores["band"]["false_occupied"],
-        }
-
-    return {"vote_0.5": summary(hard >= 0.5), "distance_aware": summary(pred)}
+    return {
+        "vote_0.5": planner_summary(hard >= 0.5, gt, local_map),
+        "distance_aware": planner_summary(pred, gt, local_map),
+    }
 
 
 def analyse(predictor, data, seed: int, house: np.ndarray) -> dict:
     from scenesense_explore.predictor.config import VOXEL_SIZE_M
     from scenesense_explore.predictor.scores import (
-        all_scores,
         band_errors_by_distance,
         calibration,
     )
@@ -159,12 +165,9 @@ def analyse(predictor, data, seed: int, house: np.ndarray) -> dict:
     hard, soft = sample_votes(predictor, data.local_map, seed)
 
     def summary(votes: np.ndarray, threshold: float) -> dict:
-        scores = all_scores(votes >= threshold, data.gt, data.local_map)
         return {
             "threshold": threshold,
-            "f1_unobserved": scores["f1_unobserved"],
-            "band_false_free": scores["band"]["false_free"],
-            "band_false_occupied": scores["band"]["false_occupied"],
+            **planner_summary(votes >= threshold, data.gt, data.local_map),
         }
 
     return {
@@ -291,7 +294,6 @@ def plot(result: dict, path: Path) -> None:
 
 def main() -> None:
     from scenesense_explore.predictor import Predictor, load_eval_data
-    from scenesense_explore.predictor.data import read_shard, shard_paths
     from scenesense_explore.predictor.evaluation import EvalData
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -304,9 +306,7 @@ def main() -> None:
     predictor = Predictor.load(args.checkpoint)
     full = load_eval_data(args.val)
     data = EvalData(full.local_map[:: args.stride], full.gt[:: args.stride], None)
-    shards = shard_paths(args.val)
-    house = np.concatenate([np.full(len(read_shard(p)["gt"]), i) for i, p in enumerate(shards)])
-    result = analyse(predictor, data, args.seed, house[:: args.stride])
+    result = analyse(predictor, data, args.seed, shard_houses(args.val)[:: args.stride])
     checkpoint = str(args.checkpoint or "the shipped default")
     result.update(val=str(args.val), stride=args.stride, checkpoint=checkpoint)
     args.out.mkdir(parents=True, exist_ok=True)

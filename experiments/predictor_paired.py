@@ -71,9 +71,17 @@ def paired_intervals(base: dict, other: dict, house: np.ndarray, seed: int = 0) 
     return out
 
 
+def shard_houses(folder: Path) -> np.ndarray:
+    """The house (shard index) of every frame of a datagen folder, in ``load_eval_data``'s
+    order."""
+    from scenesense_explore.predictor.data import read_shard, shard_paths
+
+    shards = shard_paths(folder)
+    return np.concatenate([np.full(len(read_shard(p)["gt"]), i) for i, p in enumerate(shards)])
+
+
 def main() -> None:
     from scenesense_explore.predictor import Predictor, load_eval_data
-    from scenesense_explore.predictor.data import read_shard, shard_paths
     from scenesense_explore.predictor.evaluation import EvalData, predict_votes
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -86,10 +94,8 @@ def main() -> None:
     if len(args.checkpoint) < 2:
         parser.error("give at least two --checkpoint NAME=PATH (the first is the reference)")
     full = load_eval_data(args.val)
-    shards = shard_paths(args.val)
-    house = np.concatenate([np.full(len(read_shard(p)["gt"]), i) for i, p in enumerate(shards)])
     data = EvalData(full.local_map[:: args.stride], full.gt[:: args.stride], None)
-    house = house[:: args.stride]
+    house = shard_houses(args.val)[:: args.stride]
     counts, scores = {}, {}
     for item in args.checkpoint:
         name, path = item.split("=", 1)
