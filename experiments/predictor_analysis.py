@@ -12,7 +12,6 @@ writes ``analysis.json``, ``analysis.md`` and ``analysis.png``.
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import sys
 from pathlib import Path
@@ -22,7 +21,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 
 from predictor_paired import shard_houses
-from predictor_scores import distance_table
+from predictor_scores import distance_table, span_label
 
 K = 4
 THRESHOLDS = (0.3, 0.4, 0.5, 0.6, 0.7)
@@ -75,35 +74,15 @@ def soft_reliability(soft: np.ndarray, gt: np.ndarray, local_map: np.ndarray) ->
 def calibration_by_distance(hard: np.ndarray, gt: np.ndarray, local_map: np.ndarray) -> list:
     """Share truly occupied per (distance bin, vote level) in the band's unknown voxels: would
     a calibration that also knows the distance to what was seen help?"""
-    from scenesense_explore.mapping import UNKNOWN
     from scenesense_explore.predictor.config import VOXEL_SIZE_M
-    from scenesense_explore.predictor.scores import (
-        BAND_LAYERS,
-        DISTANCE_EDGES_M,
-        distance_to_observed,
-    )
+    from scenesense_explore.predictor.scores import calibration, distance_bins, distance_spans
 
-    band = local_map[..., BAND_LAYERS] == UNKNOWN
-    dist = distance_to_observed(local_map, VOXEL_SIZE_M)[..., BAND_LAYERS][band]
-    level = np.rint(hard[..., BAND_LAYERS][band] * K).astype(int)
-    truth = gt[..., BAND_LAYERS][band]
-    bounds = (0.0, *DISTANCE_EDGES_M, np.inf)
-    rows = []
-    for lo, hi in itertools.pairwise(bounds):
-        near = (dist > lo) & (dist <= hi)
-        for v in range(K + 1):
-            sel = near & (level == v)
-            share = float(truth[sel].mean()) if sel.any() else None
-            rows.append(
-                {
-                    "from_m": lo,
-                    "to_m": None if np.isinf(hi) else hi,
-                    "vote": v / K,
-                    "voxels": int(sel.sum()),
-                    "occupied_share": share,
-                }
-            )
-    return rows
+    bins = distance_bins(local_map, VOXEL_SIZE_M)
+    return [
+        {"from_m": lo, "to_m": hi, **level}
+        for i, (lo, hi) in enumerate(distance_spans())
+        for level in calibration(hard, gt, local_map, K, where=bins == i)
+    ]
 
 
 def planner_summary(pred: np.ndarray, gt: np.ndarray, local_map: np.ndarray) -> dict:
@@ -127,13 +106,10 @@ def distance_aware_decision(
     Scored on all frames against plain vote >= 0.5."""
     from scenesense_explore.mapping import UNKNOWN
     from scenesense_explore.predictor.config import VOXEL_SIZE_M
-    from scenesense_explore.predictor.scores import (
-        DISTANCE_EDGES_M,
-        distance_to_observed,
-    )
+    from scenesense_explore.predictor.scores import DISTANCE_EDGES_M, distance_bins
 
     unknown = local_map == UNKNOWN
-    bins = np.digitize(distance_to_observed(local_map, VOXEL_SIZE_M), DISTANCE_EDGES_M, right=True)
+    bins = distance_bins(local_map, VOXEL_SIZE_M)
     level = np.rint(hard * K).astype(int)
     cell = bins * (K + 1) + level  # one index per (distance bin, vote level)
     cells = (len(DISTANCE_EDGES_M) + 1) * (K + 1)
@@ -229,8 +205,7 @@ def markdown(result: dict, title: str) -> str:
     by_distance = result["calibration_by_distance"]
     for start in range(0, len(by_distance), K + 1):
         row = by_distance[start : start + K + 1]
-        lo, hi = row[0]["from_m"], row[0]["to_m"]
-        span = f"> {lo:.1f} m" if hi is None else f"{lo:.1f}-{hi:.1f} m"
+        span = span_label(row[0]["from_m"], row[0]["to_m"]) + " m"
         cells = [
             "-" if r["occupied_share"] is None else f"{r['occupied_share']:.2f} ({r['voxels']:,})"
             for r in row
@@ -261,8 +236,7 @@ def plot(result: dict, path: Path) -> None:
     fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.8))
     rows = result["by_distance"]
     labels = [
-        (f"> {r['from_m']:.1f}" if r["to_m"] is None else f"{r['from_m']:.1f}-{r['to_m']:.1f}")
-        + f"\n{(r['occupied'] + r['free']) / 1e3:.0f}k voxels"
+        span_label(r["from_m"], r["to_m"]) + f"\n{(r['occupied'] + r['free']) / 1e3:.0f}k voxels"
         for r in rows
     ]
     x = np.arange(len(rows))

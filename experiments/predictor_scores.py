@@ -131,6 +131,11 @@ def table(name: str, result: dict) -> list[str]:
     return lines
 
 
+def span_label(from_m: float, to_m: float | None) -> str:
+    """A distance bin as text: "0.2-0.5", or "> 1.0" for the open last bin."""
+    return f"> {from_m:.1f}" if to_m is None else f"{from_m:.1f}-{to_m:.1f}"
+
+
 def distance_table(rows: list[dict]) -> list[str]:
     """The band's error rates by distance to the nearest observed voxel, as markdown."""
 
@@ -142,11 +147,9 @@ def distance_table(rows: list[dict]) -> list[str]:
         "|---|---|---|---|",
     ]
     for r in rows:
-        span = f"> {r['from_m']:.1f} m"
-        if r["to_m"] is not None:
-            span = f"{r['from_m']:.1f}-{r['to_m']:.1f} m"
+        span = span_label(r["from_m"], r["to_m"])
         lines.append(
-            f"| {span} | {r['occupied'] + r['free']:,} | {cell(r['false_free'])} | "
+            f"| {span} m | {r['occupied'] + r['free']:,} | {cell(r['false_free'])} | "
             f"{cell(r['false_occupied'])} |"
         )
     return lines

@@ -20,6 +20,7 @@ from scenesense_explore.predictor.scores import (
     band_errors_by_distance,
     best_trivial,
     calibration,
+    distance_bins,
     distance_to_observed,
     error_rates,
     planner_scores,
@@ -92,6 +93,15 @@ def test_distance_to_observed_in_metres():
     assert dist[0, 0, 0, 5] == 0.0
     assert dist[0, 3, 4, 5] == pytest.approx(0.5)  # a 3-4-5 triangle of voxels
     assert np.isinf(dist[1]).all()  # nothing observed: everything infinitely far
+
+
+def test_a_bin_edge_belongs_to_the_bin_below_it():
+    local = np.full((1, *SHAPE), UNKNOWN, np.int8)
+    local[0, 0] = FREE
+    bins = distance_bins(local, voxel_size=0.1, edges_m=(0.2, 0.5))
+    assert bins[0, 1, 0, 0] == 0 and bins[0, 2, 0, 0] == 0  # 0.1 m and exactly 0.2 m
+    assert bins[0, 3, 0, 0] == 1 and bins[0, 5, 0, 0] == 1  # 0.3 m and exactly 0.5 m
+    assert bins[0, 6, 0, 0] == 2
 
 
 def test_band_errors_by_distance_bin_the_unknown_band_voxels():

@@ -118,10 +118,10 @@ def sample_occupancy(
     precision = precision or ("bfloat16" if weights == torch.bfloat16 else model.config.precision)
     if precision not in PRECISIONS:
         raise ValueError(f"unknown precision {precision!r}; choose from {PRECISIONS}")
-    if weights == torch.bfloat16 and precision != "bfloat16":
-        raise ValueError(f"this denoiser's weights are bfloat16: it cannot run in {precision}")
-    if weights not in (torch.float32, torch.bfloat16):
-        raise ValueError(f"denoiser weights must be float32 or bfloat16, got {weights}")
+    if weights != torch.float32 and (weights, precision) != (torch.bfloat16, "bfloat16"):
+        name = str(weights).removeprefix("torch.")
+        raise ValueError(f"this denoiser's weights are {name}: it cannot run in {precision}")
+    # float32 weights run bfloat16 under autocast; bfloat16 weights run as they are
     autocast_precision = precision if weights == torch.float32 else "float32"
     scheduler = make_scheduler(model.config.schedule, sampler)
     device = observed.device

@@ -6,7 +6,6 @@ vote. Plain numpy on (N, 40, 40, 23) grids whose layer 0 is the floor slab."""
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Mapping
 from typing import Any
 
@@ -77,6 +76,22 @@ def distance_to_observed(local_map: np.ndarray, voxel_size: float) -> np.ndarray
     return out
 
 
+def distance_bins(
+    local_map: np.ndarray, voxel_size: float, edges_m: tuple[float, ...] = DISTANCE_EDGES_M
+) -> np.ndarray:
+    """Every voxel's bin of distance to the nearest observed voxel: 0 up to ``edges_m[0]``,
+    i for (``edges_m[i - 1]``, ``edges_m[i]``], ``len(edges_m)`` beyond the last edge. An edge
+    belongs to the bin below it; the micrometre added to the edges absorbs the rounding of
+    whole-voxel distances in float32 (2 x 0.1 m is 0.2000000030)."""
+    edges = np.asarray(edges_m, np.float64) + 1e-6
+    return np.digitize(distance_to_observed(local_map, voxel_size), edges, right=True)
+
+
+def distance_spans(edges_m: tuple[float, ...] = DISTANCE_EDGES_M) -> list[tuple]:
+    """(from_m, to_m) of each distance bin; the last one's to_m is None (no upper bound)."""
+    return list(zip((0.0, *edges_m), (*edges_m, None), strict=True))
+
+
 def band_errors_by_distance(
     pred: np.ndarray,
     gt: np.ndarray,
@@ -87,24 +102,29 @@ def band_errors_by_distance(
     """Band error rates of the unknown voxels binned by their distance to the nearest observed
     voxel: how the prediction degrades away from what the robot has seen. Each bin's row has
     ``from_m``/``to_m`` (None: no upper bound) and the ``error_rates`` of its voxels."""
-    band = (slice(None), slice(None), slice(None), BAND_LAYERS)
     local_map = np.asarray(local_map)
-    dist = distance_to_observed(local_map, voxel_size)[band]
-    unknown = local_map[band] == UNKNOWN
-    pred, gt = np.asarray(pred)[band], np.asarray(gt)[band]
-    bounds = (0.0, *edges_m, np.inf)
-    rows = []
-    for lo, hi in itertools.pairwise(bounds):
-        mask = unknown & (dist > lo) & (dist <= hi)
-        to_m = None if np.isinf(hi) else hi
-        rows.append({"from_m": lo, "to_m": to_m, **error_rates(pred, gt, mask)})
-    return rows
+    bins = distance_bins(local_map, voxel_size, edges_m)[..., BAND_LAYERS]
+    unknown = local_map[..., BAND_LAYERS] == UNKNOWN
+    pred, gt = np.asarray(pred)[..., BAND_LAYERS], np.asarray(gt)[..., BAND_LAYERS]
+    return [
+        {"from_m": lo, "to_m": hi, **error_rates(pred, gt, unknown & (bins == i))}
+        for i, (lo, hi) in enumerate(distance_spans(edges_m))
+    ]
 
 
-def calibration(vote: np.ndarray, gt: np.ndarray, local_map: np.ndarray, k: int) -> list[dict]:
-    """Reliability of the vote in the band's unknown voxels: for each level i / k, how many
-    voxels got it and what share of them is truly occupied."""
+def calibration(
+    vote: np.ndarray,
+    gt: np.ndarray,
+    local_map: np.ndarray,
+    k: int,
+    where: np.ndarray | None = None,
+) -> list[dict]:
+    """Reliability of the vote in the band's unknown voxels (and ``where``, a mask of the
+    grids, if given): for each level i / k, how many voxels got it and what share of them is
+    truly occupied."""
     band = np.asarray(local_map)[..., BAND_LAYERS] == UNKNOWN
+    if where is not None:
+        band &= np.asarray(where)[..., BAND_LAYERS]
     levels = np.rint(np.asarray(vote)[..., BAND_LAYERS][band] * k).astype(int)
     truth = np.asarray(gt)[..., BAND_LAYERS][band]
     out = []

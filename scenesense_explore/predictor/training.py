@@ -98,9 +98,10 @@ def diffusion_loss(
     weigh_known = observed is not None and known_weight != 1.0
     if not weigh_known and band_weight == 1.0:
         return F.mse_loss(estimate, noise)
-    weight = torch.ones_like(x0)
     if weigh_known:
         weight = torch.where(observed >= 0, known_weight, 1.0).to(x0.dtype)
+    else:
+        weight = torch.ones_like(x0)
     weight[:, BAND_LAYERS] *= band_weight
     return ((estimate - noise).square() * weight).sum() / weight.sum()
 
