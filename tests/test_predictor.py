@@ -39,7 +39,6 @@ from scenesense_explore.predictor.metrics_eval import (
     vp_over_vo,
 )
 from scenesense_explore.predictor.model import from_model_layout, to_model_layout
-from scenesense_explore.predictor.predict import SYMMETRIES, turn_samples
 from scenesense_explore.predictor.report import run_ablation
 from scenesense_explore.predictor.sampling import sample_occupancy, training_scheduler
 from scenesense_explore.predictor.training import latest_checkpoint
@@ -532,17 +531,14 @@ def test_inference_defaults_change_after_training_but_not_the_architecture(tmp_p
 
     model = build_model(TINY_MAP, seed=0)
     save_checkpoint(tmp_path / "ckpt", model, TINY_MAP, {"note": "kept"})
-    new = set_inference_defaults(tmp_path / "ckpt", steps=2, precision="bfloat16", symmetric=True)
+    new = set_inference_defaults(tmp_path / "ckpt", steps=2, precision="bfloat16")
     loaded = Predictor.load(tmp_path / "ckpt")
     assert loaded.config == new and (new.steps, new.precision) == (2, "bfloat16")
-    assert new.symmetric
     assert loaded.metadata == {"note": "kept"}
     with pytest.raises(ValueError, match="only"):
         set_inference_defaults(tmp_path / "ckpt", map_input=False)
     with pytest.raises(ValueError, match="precision"):
         set_inference_defaults(tmp_path / "ckpt", precision="int8")
-    with pytest.raises(ValueError, match="symmetric"):
-        set_inference_defaults(tmp_path / "ckpt", symmetric="yes")
     assert Predictor.load(tmp_path / "ckpt").config == new  # a refused change writes nothing
 
 
@@ -605,44 +601,6 @@ def test_bad_shards_name_the_file(tmp_path):
         load_shards(tmp_path)
     with pytest.raises(FileNotFoundError):
         load_shards(tmp_path / "empty")
-
-
-@settings(max_examples=20, deadline=None)
-@given(k=st.integers(1, 11), n=st.integers(1, 3), seed=st.integers(0, 1000))
-def test_turned_samples_are_the_training_augmentation_and_turn_back(k, n, seed):
-    grids = np.random.default_rng(seed).integers(-1, 2, (n, *GRID_SHAPE)).astype(np.int8)
-    batch = torch.from_numpy(to_model_layout(grids)).repeat_interleave(k, dim=0)
-    turned = turn_samples(batch, k)
-    assert torch.equal(turn_samples(turned, k, inverse=True), batch)
-    for i in range(n * k):
-        expected, _ = augment(grids[i // k], None, *SYMMETRIES[i % k % len(SYMMETRIES)])
-        np.testing.assert_array_equal(from_model_layout(turned[i].numpy()), expected)
-
-
-@settings(
-    max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
-)
-@given(seed=st.integers(0, 2**16), p_unknown=st.floats(0.0, 1.0))
-def test_symmetric_sampling_keeps_observed_space_and_the_seed(tiny_map, seed, p_unknown):
-    local_map = random_map(seed, p_unknown)
-    out = tiny_map.predict(local_map, k=4, seed=seed, symmetric=True)
-    assert_honours(local_map, out.vote, out.samples)
-    again = tiny_map.predict(local_map, k=4, seed=seed, symmetric=True)
-    np.testing.assert_array_equal(out.samples, again.samples)
-
-
-def test_symmetric_sampling_turns_the_maps_the_net_sees(tiny_map):
-    # the same noise through the same net, but turned maps: the unknown voxels differ
-    local_map = random_map(3, 0.7)
-    plain = tiny_map.predict(local_map, k=4, seed=1, symmetric=False)
-    turned = tiny_map.predict(local_map, k=4, seed=1, symmetric=True)
-    np.testing.assert_array_equal(plain.samples[0], turned.samples[0])  # sample 0: identity
-    assert not np.array_equal(plain.samples[1:], turned.samples[1:])
-
-
-def test_symmetric_sampling_refuses_point_clouds(tiny_cond):
-    with pytest.raises(ValueError, match="does not turn point clouds"):
-        tiny_cond.predict(random_map(0), rgbd=random_cloud(0), k=2, symmetric=True)
 
 
 @settings(max_examples=20, deadline=None)

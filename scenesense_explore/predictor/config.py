@@ -135,9 +135,6 @@ class PredictorConfig:
     # so the net sees what is known at every step instead of only through inpainting.
     map_input: bool = False
     precision: str = "float32"  # inference number format, one of PRECISIONS
-    # sample k of a map's K sees it under the k-th flip / quarter turn (undone afterwards), so
-    # the K samples' errors differ more, at no cost: test-time augmentation inside the vote
-    symmetric: bool = False
 
     @property
     def in_channels(self) -> int:
@@ -160,8 +157,6 @@ class PredictorConfig:
             raise ValueError(f"steps must be in [1, {self.schedule.num_train_timesteps}]")
         if self.precision not in PRECISIONS:
             raise ValueError(f"unknown precision {self.precision!r}; choose from {PRECISIONS}")
-        if not isinstance(self.symmetric, bool):
-            raise ValueError(f"symmetric must be true or false, got {self.symmetric!r}")
         if not 0.0 <= self.cond_dropout < 1.0:
             raise ValueError("cond_dropout must be in [0, 1)")
         if self.cross_attention_dim < 1:

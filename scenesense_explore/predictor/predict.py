@@ -90,37 +90,6 @@ def located(
     return prediction
 
 
-# (quarter turns in x-y, flip of x) in the order samples take them: the first four hold both
-# flips and both axis orders, so K = 4 samples already see the map four different ways
-SYMMETRIES: tuple[tuple[int, bool], ...] = (
-    (0, False),
-    (1, True),
-    (2, False),
-    (3, True),
-    (0, True),
-    (1, False),
-    (2, True),
-    (3, False),
-)
-
-
-def turn_samples(grids: torch.Tensor, k: int, inverse: bool = False) -> torch.Tensor:
-    """Turn sample j of every group of ``k`` (model-layout (N * k, 23, 40, 40) [z, x, y]
-    grids) by ``SYMMETRIES[j % 8]``, as ``data.augment`` turns training grids, or undo it."""
-    out = grids.clone()
-    which = torch.arange(len(grids), device=grids.device) % k % len(SYMMETRIES)
-    for j, (turns, flip) in enumerate(SYMMETRIES[:k]):
-        sel = which == j
-        part = grids[sel]
-        if inverse:
-            part = torch.rot90(part.flip(-2) if flip else part, -turns, dims=(-2, -1))
-        else:
-            part = torch.rot90(part, turns, dims=(-2, -1))
-            part = part.flip(-2) if flip else part
-        out[sel] = part
-    return out
-
-
 def pick_device(device: str | torch.device | None = None) -> torch.device:
     """``device`` if given, else CUDA when available, else the CPU."""
     if device is not None:
@@ -270,7 +239,6 @@ class Predictor:
         seed: int | None = None,
         inpaint: bool = True,
         precision: str | None = None,
-        symmetric: bool | None = None,
     ) -> Prediction:
         """Draw ``k`` completions of ``local_map`` in one batch and vote them.
 
@@ -280,9 +248,6 @@ class Predictor:
         ``steps``/``guidance``/``sampler`` default to the checkpoint's config. ``seed`` makes the
         result deterministic. ``inpaint=False`` exists only for the paper's ablation.
         ``precision``: the denoiser's number format (default: the config's, see PRECISIONS).
-        ``symmetric`` (default: the config's): sample j of each map is drawn with the map turned
-        by the j-th of the 8 flips / quarter turns the model was trained under
-        (``SYMMETRIES``) and turned back, so the vote pools differently placed errors.
         """
         maps, single = check_local_maps(local_map)
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
@@ -297,13 +262,8 @@ class Predictor:
             generator.manual_seed(int(seed))
         observed = torch.from_numpy(np.ascontiguousarray(to_model_layout(maps))).to(self.device)
         observed = observed.repeat_interleave(k, dim=0)
-        symmetric = self.config.symmetric if symmetric is None else bool(symmetric)
-        if symmetric:
-            observed = turn_samples(observed, k)
         tokens = None
         if clouds is not None and guidance > 0 and any(c is not None and len(c) for c in clouds):
-            if symmetric:
-                raise ValueError("symmetric sampling does not turn point clouds: pass rgbd=None")
             tokens = self._encode(clouds, seed, generator).repeat_interleave(k, dim=0)
         x = sample_occupancy(
             self.denoiser(precision),
@@ -315,8 +275,6 @@ class Predictor:
             guidance=guidance,
             inpaint=inpaint,
         )
-        if symmetric:
-            x = turn_samples(x, k, inverse=True)
         samples = from_model_layout((x > 0).cpu().numpy()).reshape(len(maps), k, *GRID_SHAPE)
         vote = samples.mean(axis=1, dtype=np.float32)
         if single:
