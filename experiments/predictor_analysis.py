@@ -21,7 +21,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 
 from predictor_paired import shard_houses
-from predictor_scores import distance_table, span_label
+from predictor_scores import distance_table
 
 K = 4
 THRESHOLDS = (0.3, 0.4, 0.5, 0.6, 0.7)
@@ -161,6 +161,8 @@ def analyse(predictor, data, seed: int, house: np.ndarray) -> dict:
 
 
 def markdown(result: dict, title: str) -> str:
+    from scenesense_explore.predictor.scores import span_label
+
     lines = [
         f"# {title}",
         "",
@@ -232,6 +234,8 @@ def plot(result: dict, path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from scenesense_explore.predictor.scores import span_label
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.8))
     rows = result["by_distance"]

@@ -131,16 +131,13 @@ def table(name: str, result: dict) -> list[str]:
     return lines
 
 
-def span_label(from_m: float, to_m: float | None) -> str:
-    """A distance bin as text: "0.2-0.5", or "> 1.0" for the open last bin."""
-    return f"> {from_m:.1f}" if to_m is None else f"{from_m:.1f}-{to_m:.1f}"
-
-
 def distance_table(rows: list[dict]) -> list[str]:
     """The band's error rates by distance to the nearest observed voxel, as markdown."""
 
     def cell(value) -> str:
         return "-" if value is None else f"{value:.3f}"
+
+    from scenesense_explore.predictor.scores import span_label
 
     lines = [
         "| distance to the nearest observed voxel | band voxels | false-free | false-occupied |",

@@ -289,10 +289,23 @@ def cmd_datagen(args: argparse.Namespace) -> int:
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Fit a checkpoint's vote -> probability table on a validation split and store it."""
     from scenesense_explore.predictor import calibrate_checkpoint
+    from scenesense_explore.predictor.scores import distance_spans, span_label
 
-    fitted = calibrate_checkpoint(args.checkpoint, args.data, k=args.k, steps=args.steps)
-    for vote, prob, n in zip(fitted.votes, fitted.probability, fitted.voxels, strict=True):
-        print(f"vote {vote:.2f}: occupied {prob:.3f} ({n:,} band voxels)")
+    fitted = calibrate_checkpoint(
+        args.checkpoint, args.data, k=args.k, steps=args.steps, by_distance=args.by_distance
+    )
+    if args.by_distance:
+        named = [
+            (f"{span_label(lo, hi)} m", table)
+            for (lo, hi), table in zip(distance_spans(fitted.edges_m), fitted.tables, strict=True)
+        ]
+    else:
+        named = [("", fitted)]
+    for name, table in named:
+        if name:
+            print(f"distance to the nearest observed voxel {name}:")
+        for vote, prob, n in zip(table.votes, table.probability, table.voxels, strict=True):
+            print(f"  vote {vote:.2f}: occupied {prob:.3f} ({n:,} band voxels)")
     print(f"stored in {args.checkpoint / 'config.json'}")
     return 0
 
@@ -642,6 +655,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", type=Path, required=True, help="validation shards")
     p.add_argument("--k", type=int, default=4, help="samples voted per prediction")
     p.add_argument("--steps", type=int, default=None, help="sampler steps (default: preset's)")
+    p.add_argument(
+        "--by-distance",
+        action="store_true",
+        help="one table per bin of distance to the nearest observed voxel",
+    )
     p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser("predict-eval", help="score the predictor against the running map")

@@ -3,7 +3,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from scenesense_explore.predictor.calibration import VoteCalibration
+from scenesense_explore.predictor.calibration import DistanceCalibration, VoteCalibration
 from scenesense_explore.predictor.scores import calibration
 
 
@@ -57,7 +57,8 @@ def test_bad_tables_are_refused():
         VoteCalibration.from_dict({"votes": [0, 1]})
 
 
-def test_calibrate_checkpoint_stores_the_table_and_the_planner_reads_it(tmp_path):
+@pytest.mark.parametrize("by_distance", [False, True])
+def test_calibrate_checkpoint_stores_the_table_and_the_planner_reads_it(tmp_path, by_distance):
     import torch
 
     from scenesense_explore.cli import main
@@ -79,11 +80,19 @@ def test_calibrate_checkpoint_stores_the_table_and_the_planner_reads_it(tmp_path
     local_map = np.where(rng.random(gt.shape) < 0.5, gt.astype(np.int8), -1).astype(np.int8)
     write_shard(tmp_path / "val" / "a.npz", local_map, gt)
     assert Predictor.load(ckpt).calibration is None
-    assert main(["calibrate", "--checkpoint", str(ckpt), "--data", str(tmp_path / "val")]) == 0
+    args = ["calibrate", "--checkpoint", str(ckpt), "--data", str(tmp_path / "val")]
+    assert main(args + ["--by-distance"] * by_distance) == 0
     predictor = Predictor.load(ckpt)
     cal = predictor.calibration
-    assert cal is not None and len(cal.votes) == 5 and sum(cal.voxels) > 0
     assert predictor.metadata["vote_calibration"]["data"] == str(tmp_path / "val")
+    if by_distance:
+        assert isinstance(cal, DistanceCalibration) and len(cal.tables) == 4
+        window = rng.integers(0, 5, size=(2, 40, 40, 23)).astype(np.float32) / 4
+        seen = local_map[:2] != -1
+        window[seen] = local_map[:2][seen]
+        np.testing.assert_array_equal(predictor.probability(window, seen), cal.apply(window, seen))
+        return
+    assert cal is not None and len(cal.votes) == 5 and sum(cal.voxels) > 0
     # observed voxels keep their 0 / 1; unknown ones are mapped
     vote = np.array([0.0, 1.0, 0.0, 0.5], np.float32)
     observed = np.array([True, True, False, False])
@@ -99,3 +108,87 @@ def test_calibrate_checkpoint_stores_the_table_and_the_planner_reads_it(tmp_path
     raw = DiffusionSource(2, None, str(ckpt), calibrated=False).predict_windows(occ, centers, 0)
     mapped = DiffusionSource(2, None, str(ckpt)).predict_windows(occ, centers, 0)
     np.testing.assert_allclose(mapped.vote, cal(raw.vote))
+
+
+def distance_world(seed: int, n: int = 12):
+    """Maps observed up to x = 9, votes at random levels, and truth whose share occupied
+    depends on the vote and on the bin of distance to the observed part."""
+    from scenesense_explore.predictor.config import VOXEL_SIZE_M
+    from scenesense_explore.predictor.scores import distance_bins
+
+    rng = np.random.default_rng(seed)
+    local_map = np.full((n, 40, 40, 23), -1, np.int8)
+    local_map[:, :10] = 0
+    vote = rng.integers(0, 5, size=local_map.shape) / 4
+    bins = distance_bins(local_map, VOXEL_SIZE_M)
+    share = np.array([0.9, 0.6, 0.3, 0.1])[bins] * vote + 0.05
+    truth = rng.random(vote.shape) < share
+    return vote, truth, local_map, bins
+
+
+def test_distance_calibration_recovers_the_share_per_bin_and_level():
+    from scenesense_explore.predictor.calibration import DistanceCalibration
+
+    vote, truth, local_map, _ = distance_world(0)
+    cal = DistanceCalibration.fit(vote, truth, local_map, k=4, prior_voxels=0)
+    levels = np.linspace(0, 1, 5)
+    for slope, table in zip((0.9, 0.6, 0.3, 0.1), cal.tables, strict=True):
+        np.testing.assert_allclose(table.probability, slope * levels + 0.05, atol=0.03)
+    # the same vote reads lower far from what was seen
+    observed = local_map != -1
+    prob = cal.apply(np.where(observed, 0.0, 0.75).astype(np.float32), observed)
+    assert prob[0, 11, 5, 5] > prob[0, 13, 5, 5] > prob[0, 16, 5, 5] > prob[0, 30, 5, 5]
+    assert (prob[observed] == 0).all()
+
+
+def test_a_sparse_distance_bin_stays_near_the_pooled_table():
+    from scenesense_explore.predictor.calibration import DistanceCalibration
+
+    vote, truth, local_map, bins = distance_world(1, n=2)
+    far = bins == 3
+    truth[far & (vote == 1.0)] = False  # few voxels that disagree with the rest
+    free = DistanceCalibration.fit(vote, truth, local_map, k=4, prior_voxels=0)
+    pulled = DistanceCalibration.fit(vote, truth, local_map, k=4, prior_voxels=1e9)
+    pooled = VoteCalibration.from_levels(calibration(vote, truth, local_map, 4))
+    np.testing.assert_allclose(pulled.tables[3].probability, pooled.probability, atol=1e-6)
+    assert free.tables[3].probability[-1] < pulled.tables[3].probability[-1]
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), batched=st.booleans())
+def test_distance_calibration_keeps_observed_voxels_and_round_trips(seed, batched):
+    from scenesense_explore.predictor.calibration import (
+        DistanceCalibration,
+        calibration_from_dict,
+    )
+
+    rng = np.random.default_rng(seed)
+    tables = tuple(
+        VoteCalibration((0.0, 0.5, 1.0), tuple(np.sort(rng.random(3)).round(4))) for _ in range(3)
+    )
+    cal = DistanceCalibration((0.2, 0.5), tables)
+    assert calibration_from_dict(cal.to_dict()) == cal
+    shape = (2, 40, 40, 23) if batched else (40, 40, 23)
+    vote = rng.integers(0, 3, size=shape).astype(np.float32) / 2
+    observed = rng.random(shape) < rng.random()
+    vote[observed] = np.round(vote[observed])  # observed voxels carry their 0 or 1
+    prob = cal.apply(vote, observed)
+    np.testing.assert_array_equal(prob[observed], vote[observed])
+    assert prob.dtype == np.float32 and prob.min() >= 0 and prob.max() <= 1
+
+
+def test_bad_distance_calibrations_are_refused():
+    from scenesense_explore.predictor.calibration import (
+        DistanceCalibration,
+        calibration_from_dict,
+    )
+
+    table = VoteCalibration((0.0, 1.0), (0.1, 0.9))
+    with pytest.raises(ValueError, match="tables"):
+        DistanceCalibration((0.2, 0.5), (table, table))
+    with pytest.raises(ValueError, match="increasing"):
+        DistanceCalibration((0.5, 0.2), (table,) * 3)
+    with pytest.raises(ValueError, match="invalid distance"):
+        calibration_from_dict({"tables": [table.to_dict()]})
+    with pytest.raises(ValueError, match="matching windows"):
+        DistanceCalibration((0.2,), (table, table)).apply(np.zeros(4), np.zeros(4, bool))

@@ -20,10 +20,12 @@ from scenesense_explore.predictor.scores import (
     band_errors_by_distance,
     best_trivial,
     calibration,
+    called_free,
     distance_bins,
     distance_to_observed,
     error_rates,
     planner_scores,
+    reliability,
     trivial_scores,
 )
 
@@ -139,6 +141,27 @@ def test_calibration_counts_each_vote_level():
     assert by_vote[0.5]["voxels"] == 0 and by_vote[0.5]["occupied_share"] is None
     band_voxels = 12 * 12 * (BAND_LAYERS.stop - BAND_LAYERS.start)
     assert sum(c["voxels"] for c in cal) == band_voxels
+
+
+def test_reliability_and_called_free_by_hand():
+    local = np.full((1, *SHAPE), UNKNOWN, np.int8)
+    local[0, :, :, 0] = FREE  # outside the band: not scored
+    gt = np.zeros((1, *SHAPE), bool)
+    prob = np.full((1, *SHAPE), 0.5, np.float32)
+    gt[0, :6] = True  # the 0.5 voxels: half occupied, so perfectly calibrated
+    prob[0, :, :6] = 0.05
+    gt[0, :, :6] = False  # ... except where 0.05 meets all-free truth (off by 0.05)
+    result = reliability(prob, gt, local)
+    half = (12 * 6) / (12 * 12)  # share of voxels at 0.5
+    assert gt[0, :, 6:][..., BAND_LAYERS].mean() == pytest.approx(0.5)
+    assert result["ece"] == pytest.approx((1 - half) * 0.05)
+    assert result["brier"] == pytest.approx(half * 0.25 + (1 - half) * 0.05**2)
+    assert [r["from"] for r in result["rows"]] == [0.0, 0.5]
+    free = called_free(prob, gt, local, below=0.1)
+    assert free["share_called_free"] == pytest.approx(0.5) and free["occupied_share"] == 0.0
+    assert called_free(prob, gt, local, below=0.01)["occupied_share"] is None
+    with pytest.raises(ValueError, match="no unknown band voxels"):
+        reliability(prob, gt, np.zeros_like(local))
 
 
 def test_trivial_scores_name_the_best_rule():

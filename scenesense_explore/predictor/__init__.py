@@ -9,7 +9,11 @@ Training: :func:`train` on ``.npz`` shards (see :mod:`.data`); evaluation agains
 map: :func:`evaluate_predictor`; metrics: :mod:`.metrics_eval`.
 """
 
-from scenesense_explore.predictor.calibration import VoteCalibration, calibrate_checkpoint
+from scenesense_explore.predictor.calibration import (
+    DistanceCalibration,
+    VoteCalibration,
+    calibrate_checkpoint,
+)
 from scenesense_explore.predictor.checkpoint import (
     CheckpointError,
     CheckpointNotFoundError,
@@ -41,6 +45,7 @@ __all__ = [
     "SAMPLERS",
     "CheckpointError",
     "CheckpointNotFoundError",
+    "DistanceCalibration",
     "NoiseScheduleConfig",
     "OccupancyDenoiser",
     "PointEncoderConfig",

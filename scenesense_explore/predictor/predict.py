@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from scenesense_explore.mapping import UNKNOWN, OccupancyMap
-from scenesense_explore.predictor.calibration import METADATA_KEY, VoteCalibration
+from scenesense_explore.predictor.calibration import METADATA_KEY, calibration_from_dict
 from scenesense_explore.predictor.checkpoint import load_checkpoint
 from scenesense_explore.predictor.config import (
     DEFAULT_STEPS,
@@ -152,7 +152,7 @@ class Predictor:
         self.metadata = metadata or {}
         table = self.metadata.get(METADATA_KEY)
         # the vote -> probability table fitted on validation (`calibrate`), if the model has one
-        self.calibration = None if table is None else VoteCalibration.from_dict(table)
+        self.calibration = None if table is None else calibration_from_dict(table)
 
     @classmethod
     def load(
@@ -183,7 +183,7 @@ class Predictor:
         calibration when the model has one; the ``observed`` ones keep their 0 or 1."""
         if self.calibration is None:
             return vote
-        return np.where(observed, vote, self.calibration(vote)).astype(np.float32)
+        return self.calibration.apply(vote, observed)
 
     def denoiser(self, precision: str | None = None) -> OccupancyDenoiser:
         """The denoiser in a number format (default: the config's). bfloat16 is a copy whose

@@ -67,29 +67,45 @@ def trivial_scores(gt: np.ndarray, local_map: np.ndarray) -> dict[str, dict[str,
 def distance_to_observed(local_map: np.ndarray, voxel_size: float) -> np.ndarray:
     """Metres from every voxel of (N, 40, 40, 23) maps to the nearest observed one (0 for the
     observed voxels themselves, inf in a map that observed nothing)."""
-    local_map = np.asarray(local_map)
-    out = np.full(local_map.shape, np.inf, np.float32)
-    for i, grid in enumerate(local_map):
-        unknown = grid == UNKNOWN
-        if not unknown.all():
-            out[i] = ndimage.distance_transform_edt(unknown) * voxel_size
+    return distance_to_mask(np.asarray(local_map) != UNKNOWN, voxel_size)
+
+
+def distance_to_mask(observed: np.ndarray, voxel_size: float) -> np.ndarray:
+    """:func:`distance_to_observed` from (N, 40, 40, 23) masks of the observed voxels."""
+    observed = np.asarray(observed, bool)
+    out = np.full(observed.shape, np.inf, np.float32)
+    for i, grid in enumerate(observed):
+        if grid.any():
+            out[i] = ndimage.distance_transform_edt(~grid) * voxel_size
     return out
+
+
+def bin_distances(
+    distance_m: np.ndarray, edges_m: tuple[float, ...] = DISTANCE_EDGES_M
+) -> np.ndarray:
+    """Each distance's bin: 0 up to ``edges_m[0]``, i for (``edges_m[i - 1]``, ``edges_m[i]``],
+    ``len(edges_m)`` beyond the last edge. An edge belongs to the bin below it; the micrometre
+    added to the edges absorbs the rounding of whole-voxel distances in float32 (2 x 0.1 m is
+    0.2000000030)."""
+    edges = np.asarray(edges_m, np.float64) + 1e-6
+    return np.digitize(distance_m, edges, right=True)
 
 
 def distance_bins(
     local_map: np.ndarray, voxel_size: float, edges_m: tuple[float, ...] = DISTANCE_EDGES_M
 ) -> np.ndarray:
-    """Every voxel's bin of distance to the nearest observed voxel: 0 up to ``edges_m[0]``,
-    i for (``edges_m[i - 1]``, ``edges_m[i]``], ``len(edges_m)`` beyond the last edge. An edge
-    belongs to the bin below it; the micrometre added to the edges absorbs the rounding of
-    whole-voxel distances in float32 (2 x 0.1 m is 0.2000000030)."""
-    edges = np.asarray(edges_m, np.float64) + 1e-6
-    return np.digitize(distance_to_observed(local_map, voxel_size), edges, right=True)
+    """Every voxel's :func:`bin_distances` bin of distance to the nearest observed voxel."""
+    return bin_distances(distance_to_observed(local_map, voxel_size), edges_m)
 
 
 def distance_spans(edges_m: tuple[float, ...] = DISTANCE_EDGES_M) -> list[tuple]:
     """(from_m, to_m) of each distance bin; the last one's to_m is None (no upper bound)."""
     return list(zip((0.0, *edges_m), (*edges_m, None), strict=True))
+
+
+def span_label(from_m: float, to_m: float | None) -> str:
+    """A distance bin as text: "0.2-0.5", or "> 1.0" for the open last bin (metres)."""
+    return f"> {from_m:.1f}" if to_m is None else f"{from_m:.1f}-{to_m:.1f}"
 
 
 def band_errors_by_distance(
@@ -134,6 +150,57 @@ def calibration(
         share = float(truth[sel].mean()) if n else None
         out.append({"vote": level / k, "voxels": n, "occupied_share": share})
     return out
+
+
+def reliability(
+    probability: np.ndarray, gt: np.ndarray, local_map: np.ndarray, bins: int = 10
+) -> dict[str, Any]:
+    """How well a probability of occupancy predicts the truth in the band's unknown voxels:
+    the Brier score (mean squared error), the expected calibration error (over ``bins`` equal
+    bins of probability, the voxel-weighted mean |mean probability - share occupied|) and the
+    rows behind it."""
+    band = np.asarray(local_map)[..., BAND_LAYERS] == UNKNOWN
+    p = np.asarray(probability, np.float64)[..., BAND_LAYERS][band]
+    truth = np.asarray(gt, bool)[..., BAND_LAYERS][band]
+    if not len(p):
+        raise ValueError("no unknown band voxels to score")
+    which = np.minimum((p * bins).astype(int), bins - 1)
+    counts = np.bincount(which, minlength=bins)
+    mean_p = np.bincount(which, p, minlength=bins) / np.maximum(counts, 1)
+    share = np.bincount(which, truth, minlength=bins) / np.maximum(counts, 1)
+    rows = [
+        {
+            "from": i / bins,
+            "voxels": int(n),
+            "mean_probability": float(m),
+            "occupied_share": float(o),
+        }
+        for i, (n, m, o) in enumerate(zip(counts, mean_p, share, strict=True))
+        if n
+    ]
+    return {
+        "brier": float(np.mean((p - truth) ** 2)),
+        "ece": float(np.sum(counts * np.abs(mean_p - share)) / len(p)),
+        "voxels": len(p),
+        "rows": rows,
+    }
+
+
+def called_free(
+    probability: np.ndarray, gt: np.ndarray, local_map: np.ndarray, below: float
+) -> dict[str, Any]:
+    """The band's unknown voxels a planner calls free (probability below ``below``): their
+    share of all of them and the share of them truly occupied (a collision risk)."""
+    band = np.asarray(local_map)[..., BAND_LAYERS] == UNKNOWN
+    p = np.asarray(probability)[..., BAND_LAYERS][band]
+    free = p < below
+    truth = np.asarray(gt, bool)[..., BAND_LAYERS][band]
+    n = int(free.sum())
+    return {
+        "below": below,
+        "share_called_free": n / len(p) if len(p) else None,
+        "occupied_share": float(truth[free].mean()) if n else None,
+    }
 
 
 def score_at(scores: Mapping[str, Any], key: str) -> Any:
