@@ -10,7 +10,8 @@ of validation is scored on the held-out sets (``--heldout NAME=DIR``, scored onc
 
 Scores: Brier, expected calibration error (ECE, tenths of probability), and the voxels a
 planner calls free (probability below 0.1, 0.25, 0.5): their share and how many of them are
-truly occupied. Writes ``calibration.json``, ``calibration.md`` and ``calibration.png``.
+truly occupied. Writes ``calibration.json``, ``calibration.md`` and ``calibration.png``
+(``--replot`` redraws the picture from an existing ``calibration.json``).
 """
 
 from __future__ import annotations
@@ -112,13 +113,12 @@ def plot(result: dict, path: Path) -> None:
     for ax, set_name in zip(axes[0], sets, strict=True):
         for name, rows in result["scores"][set_name].items():
             pts = rows["rows"]
-            ax.plot(
-                [r["mean_probability"] for r in pts],
-                [r["occupied_share"] for r in pts],
-                "o-",
-                ms=3,
-                label=f"{name} (ECE {rows['ece']:.3f})",
-            )
+            x = [r["mean_probability"] for r in pts]
+            y = [r["occupied_share"] for r in pts]
+            line = ax.plot(x, y, "-", lw=1, label=f"{name} (ECE {rows['ece']:.3f})")[0]
+            # marker area by voxel count: a bin of a few hundred voxels barely shows
+            share = np.array([r["voxels"] for r in pts]) / rows["voxels"]
+            ax.scatter(x, y, s=4 + 400 * share, color=line.get_color(), zorder=3)
         ax.plot([0, 1], [0, 1], color="grey", lw=0.8, ls="--")
         ax.set(title=set_name, xlabel="predicted probability", xlim=(0, 1), ylim=(0, 1))
         ax.legend(fontsize=7, loc="upper left")
@@ -138,7 +138,11 @@ def main() -> None:
     parser.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped one")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--replot", action="store_true", help="only redraw calibration.png")
     args = parser.parse_args()
+    if args.replot:
+        plot(json.loads((args.out / "calibration.json").read_text()), args.out / "calibration.png")
+        return
     predictor = Predictor.load(args.checkpoint)
 
     def votes_of(folder: Path):
