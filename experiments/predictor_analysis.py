@@ -57,11 +57,9 @@ def sample_votes(predictor, local_maps: np.ndarray, seed: int, batch: int = 8):
 
 def soft_reliability(soft: np.ndarray, gt: np.ndarray, local_map: np.ndarray) -> list[dict]:
     """Share truly occupied of the band's unknown voxels per tenth of the soft vote."""
-    from scenesense_explore.mapping import UNKNOWN
-    from scenesense_explore.predictor.scores import BAND_LAYERS
+    from scenesense_explore.predictor.scores import band_unknown
 
-    band = local_map[..., BAND_LAYERS] == UNKNOWN
-    values, truth = soft[..., BAND_LAYERS][band], gt[..., BAND_LAYERS][band]
+    values, truth = band_unknown(soft, gt, local_map)
     level = np.minimum((values * SOFT_BINS).astype(int), SOFT_BINS - 1)
     rows = []
     for i in range(SOFT_BINS):

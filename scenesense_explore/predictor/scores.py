@@ -128,6 +128,17 @@ def band_errors_by_distance(
     ]
 
 
+def band_unknown(
+    values: np.ndarray, gt: np.ndarray, local_map: np.ndarray, where: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``values`` and the truth at the band's voxels the map calls unknown (and ``where``, a
+    mask of the grids, if given), flattened: what every reliability score reads."""
+    band = np.asarray(local_map)[..., BAND_LAYERS] == UNKNOWN
+    if where is not None:
+        band &= np.asarray(where)[..., BAND_LAYERS]
+    return np.asarray(values)[..., BAND_LAYERS][band], np.asarray(gt, bool)[..., BAND_LAYERS][band]
+
+
 def calibration(
     vote: np.ndarray,
     gt: np.ndarray,
@@ -138,11 +149,8 @@ def calibration(
     """Reliability of the vote in the band's unknown voxels (and ``where``, a mask of the
     grids, if given): for each level i / k, how many voxels got it and what share of them is
     truly occupied."""
-    band = np.asarray(local_map)[..., BAND_LAYERS] == UNKNOWN
-    if where is not None:
-        band &= np.asarray(where)[..., BAND_LAYERS]
-    levels = np.rint(np.asarray(vote)[..., BAND_LAYERS][band] * k).astype(int)
-    truth = np.asarray(gt)[..., BAND_LAYERS][band]
+    votes, truth = band_unknown(vote, gt, local_map, where)
+    levels = np.rint(votes * k).astype(int)
     out = []
     for level in range(k + 1):
         sel = levels == level
@@ -159,9 +167,7 @@ def reliability(
     the Brier score (mean squared error), the expected calibration error (over ``bins`` equal
     bins of probability, the voxel-weighted mean |mean probability - share occupied|) and the
     rows behind it."""
-    band = np.asarray(local_map)[..., BAND_LAYERS] == UNKNOWN
-    p = np.asarray(probability, np.float64)[..., BAND_LAYERS][band]
-    truth = np.asarray(gt, bool)[..., BAND_LAYERS][band]
+    p, truth = band_unknown(np.asarray(probability, np.float64), gt, local_map)
     if not len(p):
         raise ValueError("no unknown band voxels to score")
     which = np.minimum((p * bins).astype(int), bins - 1)
@@ -191,10 +197,8 @@ def called_free(
 ) -> dict[str, Any]:
     """The band's unknown voxels a planner calls free (probability below ``below``): their
     share of all of them and the share of them truly occupied (a collision risk)."""
-    band = np.asarray(local_map)[..., BAND_LAYERS] == UNKNOWN
-    p = np.asarray(probability)[..., BAND_LAYERS][band]
+    p, truth = band_unknown(probability, gt, local_map)
     free = p < below
-    truth = np.asarray(gt, bool)[..., BAND_LAYERS][band]
     n = int(free.sum())
     return {
         "below": below,
