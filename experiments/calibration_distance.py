@@ -16,7 +16,6 @@ truly occupied. Writes ``calibration.json``, ``calibration.md`` and ``calibratio
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -25,7 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from predictor_paired import shard_houses
+from predictor_paired import shard_houses, validation_parser
 
 K = 4
 FREE_BELOW = (0.1, 0.25, 0.5)  # probabilities below which a planner may call a voxel free
@@ -132,12 +131,8 @@ def main() -> None:
     from scenesense_explore.predictor import Predictor, load_eval_data
     from scenesense_explore.predictor.evaluation import predict_votes
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--val", type=Path, required=True)
+    parser = validation_parser(__doc__.splitlines()[0])
     parser.add_argument("--heldout", action="append", default=[], help="NAME=DIR (repeatable)")
-    parser.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped one")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--replot", action="store_true", help="only redraw calibration.png")
     args = parser.parse_args()
     if args.replot:

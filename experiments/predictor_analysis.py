@@ -11,7 +11,6 @@ writes ``analysis.json``, ``analysis.md`` and ``analysis.png``.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -20,7 +19,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from predictor_paired import shard_houses
+from predictor_paired import shard_houses, validation_parser
 from predictor_scores import distance_table
 
 K = 4
@@ -272,12 +271,8 @@ def main() -> None:
     from scenesense_explore.predictor import Predictor, load_eval_data
     from scenesense_explore.predictor.evaluation import EvalData
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--val", type=Path, required=True)
-    parser.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped one")
+    parser = validation_parser(__doc__.splitlines()[0])
     parser.add_argument("--stride", type=int, default=2, help="analyse every n-th frame")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
     predictor = Predictor.load(args.checkpoint)
     full = load_eval_data(args.val)

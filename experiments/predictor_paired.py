@@ -71,6 +71,17 @@ def paired_intervals(base: dict, other: dict, house: np.ndarray, seed: int = 0) 
     return out
 
 
+def validation_parser(description: str) -> argparse.ArgumentParser:
+    """The options every single-checkpoint validation analysis takes: the split, the
+    checkpoint (default: the shipped one), the seed and the output folder."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--val", type=Path, required=True)
+    parser.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped one")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, required=True)
+    return parser
+
+
 def shard_houses(folder: Path) -> np.ndarray:
     """The house (shard index) of every frame of a datagen folder, in ``load_eval_data``'s
     order."""
