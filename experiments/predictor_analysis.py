@@ -97,30 +97,19 @@ def planner_summary(pred: np.ndarray, gt: np.ndarray, local_map: np.ndarray) -> 
 def distance_aware_decision(
     hard: np.ndarray, gt: np.ndarray, local_map: np.ndarray, house: np.ndarray
 ) -> dict:
-    """Would reading the distance help a planner? Two-fold over houses: the share occupied per
-    (distance bin, vote level) of all unknown voxels is fitted on one half of the houses and a
-    voxel of the other half is called occupied where it is >= 0.5 (an empty cell: vote >= 0.5).
-    Scored on all frames against plain vote >= 0.5."""
+    """Would reading the distance help a planner? Two-fold over houses: a
+    :class:`DistanceCalibration` is fitted on one half of the houses and a voxel of the other
+    half is called occupied where its calibrated probability is >= 0.5. Scored on all frames
+    against plain vote >= 0.5."""
     from scenesense_explore.mapping import UNKNOWN
-    from scenesense_explore.predictor.config import VOXEL_SIZE_M
-    from scenesense_explore.predictor.scores import DISTANCE_EDGES_M, distance_bins
+    from scenesense_explore.predictor.calibration import DistanceCalibration
 
-    unknown = local_map == UNKNOWN
-    bins = distance_bins(local_map, VOXEL_SIZE_M)
-    level = np.rint(hard * K).astype(int)
-    cell = bins * (K + 1) + level  # one index per (distance bin, vote level)
-    cells = (len(DISTANCE_EDGES_M) + 1) * (K + 1)
-    default = (np.arange(cells) % (K + 1)) >= K / 2  # vote >= 0.5
+    observed = local_map != UNKNOWN
     pred = hard >= 0.5
     fold = np.isin(house, np.unique(house)[::2])
     for fit in (fold, ~fold):
-        mask = unknown[fit]
-        counts = np.bincount(cell[fit][mask], minlength=cells)
-        occupied = np.bincount(cell[fit][mask], weights=gt[fit][mask], minlength=cells)
-        share = np.divide(occupied, counts, out=np.zeros(cells), where=counts > 0)
-        rule = np.where(counts > 0, share >= 0.5, default)
-        apply = ~fit
-        pred[apply] = np.where(unknown[apply], rule[cell[apply]], pred[apply])
+        table = DistanceCalibration.fit(hard[fit], gt[fit], local_map[fit], K)
+        pred[~fit] = table.apply(hard[~fit], observed[~fit]) >= 0.5
 
     return {
         "vote_0.5": planner_summary(hard >= 0.5, gt, local_map),
@@ -213,8 +202,9 @@ def markdown(result: dict, title: str) -> str:
     decision = result["distance_aware_decision"]
     lines += [
         "",
-        "Calling a voxel occupied where the share above (fitted on half of the houses, applied "
-        "to the other half, both ways) is >= 0.5, against vote >= 0.5: "
+        "Calling a voxel occupied where the distance calibration (one vote table per distance "
+        "bin, fitted on half of the houses, applied to the other half, both ways) gives >= 0.5, "
+        "against vote >= 0.5: "
         + "; ".join(
             f"{name}: F1 {d['f1_unobserved']:.3f}, band false-free {d['band_false_free']:.3f}, "
             f"false-occupied {d['band_false_occupied']:.3f}"
