@@ -1,8 +1,9 @@
 """Paired comparison of predictor checkpoints on the validation split, with confidence
-intervals: every checkpoint predicts the same frames with the same seeds (K = 4, its own steps
-and precision, vote >= 0.5), and the differences to the first one in F1 on the unobserved part
-and in the band's false-free / false-occupied rates get 95 % intervals from resampling whole
-houses (the split's shards) and single frames, 2,000 times each.
+intervals: every checkpoint predicts the same frames with the same seeds (K = 4 samples unless
+``NAME=PATH@K`` says otherwise, its own steps and precision, vote >= 0.5), and the differences
+to the first one in F1 on the unobserved part and in the band's false-free / false-occupied
+rates get 95 % intervals from resampling whole houses (the split's shards) and single frames,
+2,000 times each.
 
     python experiments/predictor_paired.py --val runs/data/val --stride 2 \\
         --checkpoint v3=scenesense_explore/predictor/weights --checkpoint ft=runs/ft/model \\
@@ -21,6 +22,8 @@ K = 4
 THRESHOLD = 0.5
 RESAMPLES = 2000
 COUNTS = ("tp", "fp", "fn", "band_tp", "band_fp", "band_fn", "band_tn")
+# what pooled() returns; the last is the share truly occupied of the band's voxels called free
+SCORES = ("f1_unobserved", "band_false_free", "band_false_occupied", "band_free_occupied")
 
 
 def frame_counts(votes: np.ndarray, gt: np.ndarray, local_map: np.ndarray) -> dict:
@@ -43,9 +46,11 @@ def frame_counts(votes: np.ndarray, gt: np.ndarray, local_map: np.ndarray) -> di
 
 
 def pooled(counts: dict, idx: np.ndarray) -> np.ndarray:
-    """(F1 unobserved, band false-free, band false-occupied) of the frames ``idx``."""
+    """The ``SCORES`` of the frames ``idx``."""
     tp, fp, fn, btp, bfp, bfn, btn = (counts[k][idx].sum() for k in COUNTS)
-    return np.array([2 * tp / (2 * tp + fp + fn), bfn / (btp + bfn), bfp / (bfp + btn)])
+    return np.array(
+        [2 * tp / (2 * tp + fp + fn), bfn / (btp + bfn), bfp / (bfp + btn), bfn / (bfn + btn)]
+    )
 
 
 def paired_intervals(base: dict, other: dict, house: np.ndarray, seed: int = 0) -> dict:
@@ -59,10 +64,9 @@ def paired_intervals(base: dict, other: dict, house: np.ndarray, seed: int = 0) 
         by_frame.append(pooled(other, idx) - pooled(base, idx))
         idx = np.concatenate([groups[i] for i in rng.integers(0, len(groups), len(groups))])
         by_house.append(pooled(other, idx) - pooled(base, idx))
-    names = ("f1_unobserved", "band_false_free", "band_false_occupied")
     delta = pooled(other, np.arange(n)) - pooled(base, np.arange(n))
     out = {}
-    for i, name in enumerate(names):
+    for i, name in enumerate(SCORES):
         out[name] = {
             "delta": round(float(delta[i]), 4),
             "house_ci95": np.percentile([d[i] for d in by_house], [2.5, 97.5]).round(4).tolist(),
@@ -91,13 +95,26 @@ def shard_houses(folder: Path) -> np.ndarray:
     return np.concatenate([np.full(len(read_shard(p)["gt"]), i) for i, p in enumerate(shards)])
 
 
+def parse_checkpoint(item: str) -> tuple[str, str, int]:
+    """``NAME=PATH`` or ``NAME=PATH@K``: the name, the checkpoint and the samples per vote."""
+    name, sep, path = item.partition("=")
+    k = str(K)
+    if "@" in path:
+        path, _, k = path.rpartition("@")
+    if not (sep and name and path):
+        raise ValueError(f"--checkpoint wants NAME=PATH[@K], got {item!r}")
+    if not k.isdigit() or int(k) < 1:
+        raise ValueError(f"samples K must be a positive integer, got {k!r} in {item!r}")
+    return name, path, int(k)
+
+
 def main() -> None:
     from scenesense_explore.predictor import Predictor, load_eval_data
     from scenesense_explore.predictor.evaluation import EvalData, predict_votes
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--val", type=Path, required=True)
-    parser.add_argument("--checkpoint", action="append", required=True, help="NAME=PATH")
+    parser.add_argument("--checkpoint", action="append", required=True, help="NAME=PATH[@K]")
     parser.add_argument("--stride", type=int, default=2, help="score every n-th frame")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True)
@@ -107,14 +124,17 @@ def main() -> None:
     full = load_eval_data(args.val)
     data = EvalData(full.local_map[:: args.stride], full.gt[:: args.stride], None)
     house = shard_houses(args.val)[:: args.stride]
+    try:
+        checkpoints = [parse_checkpoint(item) for item in args.checkpoint]
+    except ValueError as exc:
+        parser.error(str(exc))
     counts, scores = {}, {}
-    for item in args.checkpoint:
-        name, path = item.split("=", 1)
-        votes = predict_votes(Predictor.load(path), data, k=K, seed=args.seed)
+    for name, path, k in checkpoints:
+        votes = predict_votes(Predictor.load(path), data, k=k, seed=args.seed)
         counts[name] = frame_counts(votes, data.gt, data.local_map)
         scores[name] = dict(
             zip(
-                ("f1_unobserved", "band_false_free", "band_false_occupied"),
+                SCORES,
                 pooled(counts[name], np.arange(len(house))).round(4).tolist(),
                 strict=True,
             )
@@ -126,7 +146,8 @@ def main() -> None:
         "frames": len(house),
         "houses": len(np.unique(house)),
         "threshold": THRESHOLD,
-        "checkpoints": dict(item.split("=", 1) for item in args.checkpoint),
+        "checkpoints": {name: path for name, path, _ in checkpoints},
+        "samples": {name: k for name, _, k in checkpoints},
         "scores": scores,
         "against": names[0],
         "differences": {n: paired_intervals(counts[names[0]], counts[n], house) for n in names[1:]},
