@@ -26,12 +26,15 @@ COUNTS = ("tp", "fp", "fn", "band_tp", "band_fp", "band_fn", "band_tn")
 SCORES = ("f1_unobserved", "band_false_free", "band_false_occupied", "band_free_occupied")
 
 
-def frame_counts(votes: np.ndarray, gt: np.ndarray, local_map: np.ndarray) -> dict:
-    """Per-frame confusion counts over the unknown voxels (whole crop and band)."""
+def frame_counts(
+    votes: np.ndarray, gt: np.ndarray, local_map: np.ndarray, threshold: float = THRESHOLD
+) -> dict:
+    """Per-frame confusion counts over the unknown voxels (whole crop and band), a voxel
+    called occupied where its vote is >= ``threshold``."""
     from scenesense_explore.mapping import UNKNOWN
     from scenesense_explore.predictor.scores import BAND_LAYERS
 
-    pred, unknown, axes = votes >= THRESHOLD, local_map == UNKNOWN, (1, 2, 3)
+    pred, unknown, axes = votes >= threshold, local_map == UNKNOWN, (1, 2, 3)
     band = (Ellipsis, BAND_LAYERS)
     bp, bg, bu = pred[band], gt[band], unknown[band]
     return {

@@ -1,0 +1,181 @@
+"""More samples against more sampler steps, on the validation split only: for each setting
+K x steps of one checkpoint, the vote on the same frames (every n-th of the split, the same
+seed), F1 on the unobserved part and the band's error rates at every vote level of that K, the
+paired difference to the first setting at vote >= 0.5 with 95 % intervals over houses
+(``predictor_paired``), and the in-loop call (4 windows of the split in one batch) timed in the
+same run, so settings of equal cost can be compared.
+
+    python experiments/predictor_samples.py --val runs/data/val --stride 2 \\
+        --setting 4x6 --setting 6x4 --setting 8x3 --setting 8x6 \\
+        --out experiments/results/predictor_v3/samples
+
+writes ``samples.json``, ``samples.md`` and ``samples.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from predictor_paired import SCORES, frame_counts, paired_intervals, pooled, shard_houses
+from predictor_paired import validation_parser as base_parser
+
+WINDOWS = 4  # the speed budget's windows per call
+TIMING_REPEATS = 5
+
+
+def parse_setting(text: str) -> tuple[int, int]:
+    """``KxSTEPS``, e.g. ``8x3``: samples per vote and DPM-Solver++ steps."""
+    k, sep, steps = text.partition("x")
+    if not (sep and k.isdigit() and steps.isdigit() and int(k) > 0 and int(steps) > 0):
+        raise ValueError(f"a setting is KxSTEPS with positive integers, e.g. 8x3; got {text!r}")
+    return int(k), int(steps)
+
+
+def time_call(predictor, windows: np.ndarray, k: int, steps: int) -> float:
+    """Median seconds of one prediction of ``windows`` in one batch, after one warm-up."""
+    predictor.predict(windows, k=k, steps=steps, seed=0)
+    times = []
+    for i in range(TIMING_REPEATS):
+        t0 = time.perf_counter()
+        predictor.predict(windows, k=k, steps=steps, seed=i + 1)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def score_setting(votes: np.ndarray, gt: np.ndarray, local_map: np.ndarray, k: int) -> list:
+    """SCORES at every vote level 1/K ... 1 as the threshold."""
+    rows = []
+    for level in range(1, k + 1):
+        counts = frame_counts(votes, gt, local_map, threshold=level / k - 1e-6)
+        values = pooled(counts, np.arange(len(gt)))
+        scores = dict(zip(SCORES, values.round(4).tolist(), strict=True))
+        rows.append({"threshold": round(level / k, 4), **scores})
+    return rows
+
+
+def markdown(result: dict) -> str:
+    lines = [
+        "# More samples K against more sampler steps (validation)",
+        "",
+        f"{result['frames']} validation frames of {result['houses']} houses, seed "
+        f"{result['seed']}; time: one call of {WINDOWS} windows x K in one batch, median of "
+        f"{TIMING_REPEATS}, same run. Differences to {result['against']} at vote >= 0.5 with "
+        "95 % intervals over houses.",
+        "",
+        "| K x steps | call (s) | F1 unobserved | band false-free | band false-occupied | "
+        "band called free, occupied | F1 difference |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, row in result["settings"].items():
+        at = next(r for r in row["thresholds"] if r["threshold"] == 0.5)
+        diff = result["differences"].get(name)
+        cell = "-"
+        if diff:
+            d = diff["f1_unobserved"]
+            cell = f"{d['delta']:+.3f} [{d['house_ci95'][0]:+.3f}, {d['house_ci95'][1]:+.3f}]"
+        lines.append(
+            f"| {name} | {row['call_s']:.3f} | {at['f1_unobserved']:.3f} | "
+            f"{at['band_false_free']:.3f} | {at['band_false_occupied']:.3f} | "
+            f"{at['band_free_occupied']:.3f} | {cell} |"
+        )
+    lines += ["", "Every vote level as the threshold (F1 / band false-free / false-occupied):", ""]
+    for name, row in result["settings"].items():
+        cells = [
+            f"{r['threshold']:.2f}: {r['f1_unobserved']:.3f} / {r['band_false_free']:.3f} / "
+            f"{r['band_false_occupied']:.3f}"
+            for r in row["thresholds"]
+        ]
+        lines.append(f"- {name}: " + "; ".join(cells))
+    return "\n".join(lines) + "\n"
+
+
+def plot(result: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for name, row in result["settings"].items():
+        at = next(r for r in row["thresholds"] if r["threshold"] == 0.5)
+        left.scatter(row["call_s"], at["f1_unobserved"])
+        left.annotate(
+            name, (row["call_s"], at["f1_unobserved"]), xytext=(4, 4), textcoords="offset points"
+        )
+        ff = [r["band_false_free"] for r in row["thresholds"]]
+        fo = [r["band_false_occupied"] for r in row["thresholds"]]
+        right.plot(fo, ff, marker="o", label=name)
+    left.set(xlabel=f"one call, {WINDOWS} windows x K (s)", ylabel="F1, unobserved (vote >= 0.5)")
+    right.axvspan(0, 0.10, ymax=0.15 / 0.6, color="tab:green", alpha=0.15, label="issue's goal")
+    right.set(
+        xlabel="band false-occupied",
+        ylabel="band false-free",
+        xlim=(0, 0.6),
+        ylim=(0, 0.6),
+        title="every vote level as the threshold",
+    )
+    right.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main() -> None:
+    from scenesense_explore.predictor import Predictor, load_eval_data
+    from scenesense_explore.predictor.evaluation import EvalData, predict_votes
+
+    parser = base_parser(__doc__.splitlines()[0])
+    parser.add_argument("--stride", type=int, default=2, help="score every n-th frame")
+    parser.add_argument("--setting", action="append", required=True, help="KxSTEPS, e.g. 8x3")
+    args = parser.parse_args()
+    try:
+        settings = [parse_setting(s) for s in args.setting]
+    except ValueError as exc:
+        parser.error(str(exc))
+    predictor = Predictor.load(args.checkpoint)
+    full = load_eval_data(args.val)
+    gt, local_map = full.gt[:: args.stride], full.local_map[:: args.stride]
+    house = shard_houses(args.val)[:: args.stride]
+    data = EvalData(local_map, gt, None)
+    windows = full.local_map[np.linspace(0, len(full.gt) - 1, WINDOWS).astype(int)]
+    rows, counts = {}, {}
+    for k, steps in settings:
+        name = f"{k}x{steps}"
+        votes = predict_votes(predictor, data, k=k, steps=steps, seed=args.seed)
+        counts[name] = frame_counts(votes, gt, local_map)
+        rows[name] = {
+            "k": k,
+            "steps": steps,
+            "call_s": round(time_call(predictor, windows, k, steps), 4),
+            "thresholds": score_setting(votes, gt, local_map, k),
+        }
+    names = list(rows)
+    result = {
+        "val": str(args.val),
+        "stride": args.stride,
+        "frames": len(gt),
+        "houses": len(np.unique(house)),
+        "seed": args.seed,
+        "checkpoint": str(args.checkpoint or "the shipped default"),
+        "precision": predictor.config.precision,
+        "settings": rows,
+        "against": names[0],
+        "differences": {n: paired_intervals(counts[names[0]], counts[n], house) for n in names[1:]},
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "samples.json").write_text(json.dumps(result, indent=2))
+    text = markdown(result)
+    (args.out / "samples.md").write_text(text)
+    plot(result, args.out / "samples.png")
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
