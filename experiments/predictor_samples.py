@@ -49,41 +49,55 @@ def time_call(predictor, windows: np.ndarray, k: int, steps: int) -> float:
     return float(np.median(times))
 
 
-def score_setting(votes: np.ndarray, gt: np.ndarray, local_map: np.ndarray, k: int) -> list:
-    """SCORES at every vote level 1/K ... 1 as the threshold."""
+def level_counts(votes: np.ndarray, gt: np.ndarray, local_map: np.ndarray, k: int) -> dict:
+    """Per-frame confusion counts with every vote level 1/K ... 1, and 0.5, as the threshold
+    (keyed by the threshold rounded to 4 places)."""
+    thresholds = {round(level / k, 4): level / k for level in range(1, k + 1)} | {0.5: 0.5}
+    return {
+        key: frame_counts(votes, gt, local_map, threshold=t - 1e-6)
+        for key, t in sorted(thresholds.items())
+    }
+
+
+def score_levels(counts: dict, frames: int) -> list[dict]:
+    """SCORES at every threshold of ``level_counts``."""
     rows = []
-    for level in range(1, k + 1):
-        counts = frame_counts(votes, gt, local_map, threshold=level / k - 1e-6)
-        values = pooled(counts, np.arange(len(gt)))
-        scores = dict(zip(SCORES, values.round(4).tolist(), strict=True))
-        rows.append({"threshold": round(level / k, 4), **scores})
+    for threshold, at in counts.items():
+        values = pooled(at, np.arange(frames)).round(4).tolist()
+        rows.append({"threshold": threshold, **dict(zip(SCORES, values, strict=True))})
     return rows
 
 
 def markdown(result: dict) -> str:
+    def interval(diff: dict | None) -> str:
+        if not diff:
+            return "-"
+        d = diff["f1_unobserved"]
+        return f"{d['delta']:+.3f} [{d['house_ci95'][0]:+.3f}, {d['house_ci95'][1]:+.3f}]"
+
     lines = [
         "# More samples K against more sampler steps (validation)",
         "",
         f"{result['frames']} validation frames of {result['houses']} houses, seed "
         f"{result['seed']}; time: one call of {WINDOWS} windows x K in one batch, median of "
-        f"{TIMING_REPEATS}, same run. Differences to {result['against']} at vote >= 0.5 with "
-        "95 % intervals over houses.",
+        f"{TIMING_REPEATS}, same run. F1 differences to {result['against']} with 95 % intervals "
+        "over houses, both at vote >= 0.5 and each at its best vote level (by F1).",
         "",
-        "| K x steps | call (s) | F1 unobserved | band false-free | band false-occupied | "
-        "band called free, occupied | F1 difference |",
-        "|---|---|---|---|---|---|---|",
+        "| K x steps | call (s) | at 0.5: F1 / band false-free / false-occupied / called "
+        "free, occupied | F1 difference | best level: F1 / false-free / false-occupied | "
+        "F1 difference |",
+        "|---|---|---|---|---|---|",
     ]
     for name, row in result["settings"].items():
         at = next(r for r in row["thresholds"] if r["threshold"] == 0.5)
-        diff = result["differences"].get(name)
-        cell = "-"
-        if diff:
-            d = diff["f1_unobserved"]
-            cell = f"{d['delta']:+.3f} [{d['house_ci95'][0]:+.3f}, {d['house_ci95'][1]:+.3f}]"
+        best = row["best"]
         lines.append(
-            f"| {name} | {row['call_s']:.3f} | {at['f1_unobserved']:.3f} | "
-            f"{at['band_false_free']:.3f} | {at['band_false_occupied']:.3f} | "
-            f"{at['band_free_occupied']:.3f} | {cell} |"
+            f"| {name} | {row['call_s']:.3f} | {at['f1_unobserved']:.3f} / "
+            f"{at['band_false_free']:.3f} / {at['band_false_occupied']:.3f} / "
+            f"{at['band_free_occupied']:.3f} | {interval(result['differences'].get(name))} | "
+            f"{best['threshold']:.3f}: {best['f1_unobserved']:.3f} / "
+            f"{best['band_false_free']:.3f} / {best['band_false_occupied']:.3f} | "
+            f"{interval(result['differences_at_best'].get(name))} |"
         )
     lines += ["", "Every vote level as the threshold (F1 / band false-free / false-occupied):", ""]
     for name, row in result["settings"].items():
@@ -103,16 +117,24 @@ def plot(result: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for name, row in result["settings"].items():
+    for i, (name, row) in enumerate(result["settings"].items()):
         at = next(r for r in row["thresholds"] if r["threshold"] == 0.5)
-        left.scatter(row["call_s"], at["f1_unobserved"])
+        color = f"C{i}"
+        left.scatter(row["call_s"], row["best"]["f1_unobserved"], color=color)
+        left.scatter(row["call_s"], at["f1_unobserved"], facecolors="none", edgecolors=color)
         left.annotate(
-            name, (row["call_s"], at["f1_unobserved"]), xytext=(4, 4), textcoords="offset points"
+            name,
+            (row["call_s"], row["best"]["f1_unobserved"]),
+            xytext=(4, 4),
+            textcoords="offset points",
         )
         ff = [r["band_false_free"] for r in row["thresholds"]]
         fo = [r["band_false_occupied"] for r in row["thresholds"]]
-        right.plot(fo, ff, marker="o", label=name)
-    left.set(xlabel=f"one call, {WINDOWS} windows x K (s)", ylabel="F1, unobserved (vote >= 0.5)")
+        right.plot(fo, ff, marker="o", color=color, label=name)
+    left.set(
+        xlabel=f"one call, {WINDOWS} windows x K (s)",
+        ylabel="F1, unobserved (filled: best vote level; open: 0.5)",
+    )
     right.axvspan(0, 0.10, ymax=0.15 / 0.6, color="tab:green", alpha=0.15, label="issue's goal")
     right.set(
         xlabel="band false-occupied",
@@ -145,16 +167,22 @@ def main() -> None:
     house = shard_houses(args.val)[:: args.stride]
     data = EvalData(local_map, gt, None)
     windows = full.local_map[np.linspace(0, len(full.gt) - 1, WINDOWS).astype(int)]
-    rows, counts = {}, {}
+    rows, at_half, at_best = {}, {}, {}
     for k, steps in settings:
         name = f"{k}x{steps}"
         votes = predict_votes(predictor, data, k=k, steps=steps, seed=args.seed)
-        counts[name] = frame_counts(votes, gt, local_map)
+        counts = level_counts(votes, gt, local_map, k)
+        del votes
+        thresholds = score_levels(counts, len(gt))
+        best = max(thresholds, key=lambda r: r["f1_unobserved"])
+        at_half[name] = counts[0.5]
+        at_best[name] = counts[best["threshold"]]
         rows[name] = {
             "k": k,
             "steps": steps,
             "call_s": round(time_call(predictor, windows, k, steps), 4),
-            "thresholds": score_setting(votes, gt, local_map, k),
+            "thresholds": thresholds,
+            "best": best,
         }
     names = list(rows)
     result = {
@@ -167,7 +195,12 @@ def main() -> None:
         "precision": predictor.config.precision,
         "settings": rows,
         "against": names[0],
-        "differences": {n: paired_intervals(counts[names[0]], counts[n], house) for n in names[1:]},
+        "differences": {
+            n: paired_intervals(at_half[names[0]], at_half[n], house) for n in names[1:]
+        },
+        "differences_at_best": {
+            n: paired_intervals(at_best[names[0]], at_best[n], house) for n in names[1:]
+        },
     }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "samples.json").write_text(json.dumps(result, indent=2))
