@@ -1,5 +1,6 @@
-"""Latency of one full prediction (inpainting, 40x40x23, K = 4): the shipped model vs the
-paper preset, and the planner's in-loop call (4 windows x K = 4 in one batch).
+"""Latency of one full prediction (inpainting, 40x40x23): the shipped model (its own K samples
+and steps) vs the paper preset (K = 4), and the planner's in-loop call (4 windows x K in one
+batch).
 
 The shipped model is timed end to end through ``Predictor.predict``, for one window and for
 the four windows the planner predicts per call (the budget: at most 0.5 s on 2 threads), in
@@ -24,8 +25,8 @@ from scenesense_explore.predictor.encoder import subsample_points
 from scenesense_explore.predictor.model import to_model_layout
 from scenesense_explore.predictor.sampling import sample_occupancy
 
-BUDGET_S = 0.5  # issue 15: one in-loop call (4 windows x K = 4) on this 2-core CPU
-K = 4
+BUDGET_S = 0.5  # issue 15: one in-loop call (4 windows x K) on this 2-core CPU
+K = 4  # the paper preset's and the anchor's samples per prediction
 WINDOWS = 4  # the budget's windows per call (the planner's default, PredictionConfig, is 3)
 
 
@@ -48,29 +49,30 @@ def time_predict(
     windows: int = 1,
     precision: str | None = None,
 ) -> float:
-    """Median seconds of a full K = 4 prediction of ``windows`` maps in one batch (after two
-    warm-up calls); ``precision`` as in ``Predictor.predict`` (default: the checkpoint's)."""
+    """Median seconds of a full prediction (the checkpoint's K samples) of ``windows`` maps in
+    one batch (after two warm-up calls); ``precision`` as in ``Predictor.predict`` (default:
+    the checkpoint's)."""
     m = local_map() if windows == 1 else np.stack([local_map(i) for i in range(windows)])
     if rgbd is not None and windows > 1:
         rgbd = np.stack([rgbd] * windows)
     for i in range(2):
-        predictor.predict(m, rgbd=rgbd, k=K, seed=i, precision=precision)
+        predictor.predict(m, rgbd=rgbd, seed=i, precision=precision)
     times = []
     for i in range(repeats):
         t0 = time.perf_counter()
-        predictor.predict(m, rgbd=rgbd, k=K, seed=i, precision=precision)
+        predictor.predict(m, rgbd=rgbd, seed=i, precision=precision)
         times.append(time.perf_counter() - t0)
     return float(np.median(times))
 
 
 def time_denoiser(predictor: Predictor, denoiser, precision: str, repeats: int) -> float:
-    """Median seconds of the sampling loop alone on ``WINDOWS`` maps x K = 4 (after two
+    """Median seconds of the sampling loop alone on ``WINDOWS`` maps x K (after two
     warm-up runs): the bfloat16 cast copy of ``Predictor.denoiser`` against autocast over the
     float32 weights, the way bfloat16 ran before it."""
     maps = np.stack([local_map(i) for i in range(WINDOWS)])
     observed = torch.from_numpy(np.ascontiguousarray(to_model_layout(maps)))
-    observed = observed.repeat_interleave(K, dim=0)
     config = predictor.config
+    observed = observed.repeat_interleave(config.samples, dim=0)
     times = []
     for i in range(repeats + 2):
         t0 = time.perf_counter()
@@ -147,14 +149,14 @@ def main(repeats: int = 10) -> dict:
     paper = time_paper()
     result = {
         "benchmark": "predictor",
-        "default_k4_s": round(default_s, 3),
+        "default_s": round(default_s, 3),
         "paper_k4_s": paper["paper_k4_s"],
         "speedup": round(paper["paper_k4_s"] / default_s, 1),
-        "four_windows_k4_s": round(windows_s, 3),
+        "four_windows_s": round(windows_s, 3),
         "lean_6_steps_four_windows_k4_s": round(before_windows_s, 3),
         "four_windows_ratio_to_lean_6_steps": round(windows_s / before_windows_s, 2),
-        "four_windows_k4_float32_s": round(windows_fp32_s, 3),
-        "four_windows_k4_bfloat16_s": round(windows_bf16_s, 3),
+        "four_windows_float32_s": round(windows_fp32_s, 3),
+        "four_windows_bfloat16_s": round(windows_bf16_s, 3),
         "bfloat16_speedup": round(windows_fp32_s / windows_bf16_s, 2),
         "four_windows_loop_bfloat16_cast_s": round(cast_s, 3),
         "four_windows_loop_bfloat16_autocast_s": round(autocast_s, 3),
@@ -165,18 +167,20 @@ def main(repeats: int = 10) -> dict:
         "default_preset": lean.config.name,
         "default_sampler": lean.config.sampler,
         "default_steps": lean.config.steps,
+        "default_samples": lean.config.samples,
         "default_params": lean.num_parameters,
         "default_step_ms": round(1000 * default_s / lean.config.steps, 1),
-        "default_k4_1thread_s": round(one_thread_s, 3),
+        "default_1thread_s": round(one_thread_s, 3),
         "lean_conditional_k4_s": round(lean_cond_s, 3),
         **{k: v for k, v in paper.items() if k != "paper_k4_s"},
         "torch_threads": torch.get_num_threads(),
     }
     print(
         f"shipped {lean.config.name} ({lean.config.sampler}, {lean.config.steps} steps, "
-        f"{lean.num_parameters / 1e6:.2f} M params): {default_s:.3f} s for K = {K}, "
-        f"{one_thread_s:.3f} s on one thread; {WINDOWS} windows x K = {K}: {windows_s:.3f} s "
-        f"(budget {BUDGET_S} s; lean at 6 steps {before_windows_s:.3f} s)"
+        f"{lean.num_parameters / 1e6:.2f} M params): {default_s:.3f} s for K = "
+        f"{lean.config.samples}, {one_thread_s:.3f} s on one thread; {WINDOWS} windows x K = "
+        f"{lean.config.samples}: {windows_s:.3f} s (budget {BUDGET_S} s; lean at 6 steps, "
+        f"K = {K}: {before_windows_s:.3f} s)"
     )
     print(f"lean + RGB-D conditioning (guidance {lean_cond.config.guidance}): {lean_cond_s:.3f} s")
     print(

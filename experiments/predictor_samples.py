@@ -9,7 +9,9 @@ same run, so settings of equal cost can be compared.
         --setting 4x6 --setting 6x4 --setting 8x3 --setting 8x6 \\
         --out experiments/results/predictor_v3/samples
 
-writes ``samples.json``, ``samples.md`` and ``samples.png``.
+writes ``samples.json``, ``samples.md`` and ``samples.png``. Each setting's call is timed right
+after its scoring; ``--time-only`` instead times all settings in interleaved rounds (fairer on
+a host whose speed drifts) and writes ``timing.json``.
 """
 
 from __future__ import annotations
@@ -36,6 +38,21 @@ def parse_setting(text: str) -> tuple[int, int]:
     if not (sep and k.isdigit() and steps.isdigit() and int(k) > 0 and int(steps) > 0):
         raise ValueError(f"a setting is KxSTEPS with positive integers, e.g. 8x3; got {text!r}")
     return int(k), int(steps)
+
+
+def time_interleaved(
+    predictor, windows: np.ndarray, settings: list[tuple[int, int]], rounds: int
+) -> dict:
+    """Median seconds of each setting's call, timed in ``rounds`` rounds of every setting."""
+    for k, steps in settings:
+        predictor.predict(windows, k=k, steps=steps, seed=0)
+    times: dict[str, list[float]] = {f"{k}x{steps}": [] for k, steps in settings}
+    for r in range(rounds):
+        for k, steps in settings:
+            t0 = time.perf_counter()
+            predictor.predict(windows, k=k, steps=steps, seed=r + 1)
+            times[f"{k}x{steps}"].append(time.perf_counter() - t0)
+    return {name: round(float(np.median(t)), 4) for name, t in times.items()}
 
 
 def time_call(predictor, windows: np.ndarray, k: int, steps: int) -> float:
@@ -156,6 +173,8 @@ def main() -> None:
     parser = base_parser(__doc__.splitlines()[0])
     parser.add_argument("--stride", type=int, default=2, help="score every n-th frame")
     parser.add_argument("--setting", action="append", required=True, help="KxSTEPS, e.g. 8x3")
+    parser.add_argument("--time-only", action="store_true", help="only time, interleaved")
+    parser.add_argument("--rounds", type=int, default=12, help="rounds of --time-only")
     args = parser.parse_args()
     try:
         settings = [parse_setting(s) for s in args.setting]
@@ -167,6 +186,13 @@ def main() -> None:
     house = shard_houses(args.val)[:: args.stride]
     data = EvalData(local_map, gt, None)
     windows = full.local_map[np.linspace(0, len(full.gt) - 1, WINDOWS).astype(int)]
+    if args.time_only:
+        timing = time_interleaved(predictor, windows, settings, args.rounds)
+        args.out.mkdir(parents=True, exist_ok=True)
+        record = {"windows": WINDOWS, "rounds": args.rounds, "call_s": timing}
+        (args.out / "timing.json").write_text(json.dumps(record, indent=2))
+        print(json.dumps(record))
+        return
     rows, at_half, at_best = {}, {}, {}
     for k, steps in settings:
         name = f"{k}x{steps}"

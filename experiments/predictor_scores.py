@@ -33,7 +33,7 @@ ROW_KEYS = (
 )
 
 
-def score_set(predictor, data, steps: int, threshold: float, seed: int) -> dict:
+def score_set(predictor, data, steps: int, threshold: float, seed: int, k: int = K) -> dict:
     from scenesense_explore.predictor.config import VOXEL_SIZE_M
     from scenesense_explore.predictor.evaluation import predict_votes
     from scenesense_explore.predictor.scores import (
@@ -45,16 +45,17 @@ def score_set(predictor, data, steps: int, threshold: float, seed: int) -> dict:
     )
 
     t0 = time.perf_counter()
-    votes = predict_votes(predictor, data, k=K, steps=steps, seed=seed)
+    votes = predict_votes(predictor, data, k=k, steps=steps, seed=seed)
     seconds = (time.perf_counter() - t0) / len(data.gt)
     trivial = trivial_scores(data.gt, data.local_map)
     return {
         "frames": len(data.gt),
+        "k": k,
         "steps": steps,
         "threshold": threshold,
         "seconds_per_frame": round(seconds, 4),
         "model": all_scores(votes >= threshold, data.gt, data.local_map),
-        "calibration": calibration(votes, data.gt, data.local_map, K),
+        "calibration": calibration(votes, data.gt, data.local_map, k),
         "band_by_distance": band_errors_by_distance(
             votes >= threshold, data.gt, data.local_map, VOXEL_SIZE_M
         ),
@@ -103,7 +104,8 @@ def table(name: str, result: dict) -> list[str]:
     cells = {"model": result["model"], best: result["trivial"][best]}
     cells["unknown_is_empty (running map)"] = result["trivial"]["unknown_is_empty"]
     lines = [
-        f"### {name} ({result['frames']} frames; model: {result['steps']} steps, K = {K}, "
+        f"### {name} ({result['frames']} frames; model: {result['steps']} steps, "
+        f"K = {result.get('k', K)}, "
         f"vote >= {result['threshold']})",
         "",
         "| score | " + " | ".join(cells) + " |",
@@ -178,6 +180,7 @@ def main() -> None:
         record = {"chosen": chosen, "grid": grid}
         (args.out / "validation.json").write_text(json.dumps(record, indent=2))
     chosen = record["chosen"]
+    k = chosen.get("k", K)
     if "grid" in record:
         steps = tuple(sorted({r["steps"] for r in record["grid"]}))
         thresholds = tuple(sorted({r["threshold"] for r in record["grid"]}))
@@ -187,7 +190,8 @@ def main() -> None:
     lines = [
         "# Predictor scores against trivial rules",
         "",
-        f"Chosen on validation ({args.val}): {chosen['steps']} sampler steps, vote >= "
+        f"Chosen on validation ({args.val}): K = {k} samples, {chosen['steps']} sampler steps, "
+        "vote >= "
         f"{chosen['threshold']} ({searched}). Test and generalisation sets scored once with "
         "that choice.",
         "",
@@ -195,7 +199,7 @@ def main() -> None:
     sets = {"test": args.test, **{p.name: p for p in args.general}}
     for name, folder in sets.items():
         result = score_set(
-            predictor, load_eval_data(folder), chosen["steps"], chosen["threshold"], args.seed
+            predictor, load_eval_data(folder), chosen["steps"], chosen["threshold"], args.seed, k
         )
         result["data"] = str(folder)
         (args.out / f"{name}.json").write_text(json.dumps(result, indent=2))

@@ -653,7 +653,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--checkpoint", type=Path, required=True, help="checkpoint directory")
     p.add_argument("--data", type=Path, required=True, help="validation shards")
-    p.add_argument("--k", type=int, default=4, help="samples voted per prediction")
+    p.add_argument(
+        "--k", type=int, default=None, help="samples voted per prediction (default: checkpoint's)"
+    )
     p.add_argument("--steps", type=int, default=None, help="sampler steps (default: preset's)")
     p.add_argument(
         "--by-distance",
@@ -666,7 +668,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", choices=[s for s in SPLITS if s != "train"], default="test")
     p.add_argument("--data", type=Path, default=None, help="shards (default runs/data/SPLIT)")
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped model")
-    p.add_argument("--k", type=int, default=4, help="samples voted per prediction")
+    p.add_argument(
+        "--k", type=int, default=None, help="samples voted per prediction (default: checkpoint's)"
+    )
     p.add_argument("--steps", type=int, default=None, help="sampler steps (default: preset's)")
     p.add_argument("--max-samples", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)

@@ -165,7 +165,11 @@ def test_prediction_methods_use_the_predictive_planner():
     assert isinstance(planner, PredictiveExplorer)
     assert planner.config.ompl.planner == "BITstar"
     cfg = EpisodeConfig(method="scenesense-vote")
-    assert cfg.prediction_config().k == 4 and cfg.prediction_config().source == "scenesense"
+    # K is the checkpoint's unless a sweep names it
+    assert cfg.prediction_config().k is None and cfg.prediction_config().source == "scenesense"
+    assert EpisodeConfig(method="scenesense-vote", prediction={"k": 8}).prediction_config().k == 8
+    with pytest.raises(ValueError, match="k and windows"):
+        EpisodeConfig(method="scenesense-vote", prediction={"k": 0})
     assert EpisodeConfig(method="conservative").prediction_config() is None
     with pytest.raises(ValueError, match="unknown prediction settings"):
         EpisodeConfig(method="oracle", prediction={"samples": 3})

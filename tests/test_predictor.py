@@ -542,6 +542,27 @@ def test_inference_defaults_change_after_training_but_not_the_architecture(tmp_p
     assert Predictor.load(tmp_path / "ckpt").config == new  # a refused change writes nothing
 
 
+def test_samples_per_vote_is_a_checkpoint_default(tmp_path):
+    """K comes from the checkpoint unless a call names it; a config written before the field
+    existed reads as K = 4; K = 0 is refused before anything is written."""
+    from scenesense_explore.predictor.checkpoint import CONFIG_FILE, set_inference_defaults
+
+    model = build_model(TINY_MAP, seed=0)
+    save_checkpoint(tmp_path / "ckpt", model, TINY_MAP, {})
+    path = tmp_path / "ckpt" / CONFIG_FILE
+    header = json.loads(path.read_text())
+    del header["config"]["samples"]
+    path.write_text(json.dumps(header))
+    assert Predictor.load(tmp_path / "ckpt").config.samples == 4
+    set_inference_defaults(tmp_path / "ckpt", samples=3, steps=2)
+    predictor = Predictor.load(tmp_path / "ckpt")
+    assert predictor.predict(random_map(0), seed=0).samples.shape[0] == 3
+    assert predictor.predict(random_map(0), k=2, seed=0).samples.shape[0] == 2
+    with pytest.raises(ValueError, match="samples"):
+        set_inference_defaults(tmp_path / "ckpt", samples=0)
+    assert Predictor.load(tmp_path / "ckpt").config.samples == 3
+
+
 @pytest.mark.parametrize("band_weight", [1.0, 3.0])
 def test_weighted_loss_ignores_known_voxels_at_zero_weight(band_weight):
     """With weight 0 on observed voxels, the loss is the MSE over the unknown ones, the band's

@@ -9,7 +9,7 @@ here or, from a third-party package, through the entry-point group ``ENTRY_POINT
 A *method* is a named preset: a plugin plus its settings, and where its predicted layer comes
 from. Sweeps, the CLI and reports name methods: ``conservative`` and ``optimistic`` are the
 frontier explorer with either collision policy; ``scenesense`` (K = 1) and ``scenesense-vote``
-(K = 4) the prediction-aware explorer fed the diffusion predictor, and ``oracle`` and
+(the checkpoint's K) the prediction-aware explorer fed the diffusion predictor, and ``oracle`` and
 ``heuristic`` the same explorer fed the ground truth or a trivial rule (the controls).
 """
 
@@ -60,8 +60,8 @@ METHODS: dict[str, Method] = {
     "scenesense-vote": Method(
         "predictive",
         {"policy": "conservative"},
-        "prediction-aware explorer; K = 4 diffusion samples per window, voted",
-        {"source": "scenesense", "k": 4},
+        "prediction-aware explorer; K diffusion samples per window (the checkpoint's), voted",
+        {"source": "scenesense"},
     ),
     "oracle": Method(
         "predictive",

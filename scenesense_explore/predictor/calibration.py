@@ -193,21 +193,23 @@ def calibrate_checkpoint(
     checkpoint: str | Path,
     data_dir: str | Path,
     *,
-    k: int = 4,
+    k: int | None = None,
     steps: int | None = None,
     seed: int = 0,
     by_distance: bool = False,
     progress: bool = True,
 ) -> Calibration:
     """Fit the vote calibration of ``checkpoint`` on the frames of ``data_dir`` (a validation
-    split) at ``k`` samples and ``steps`` (one table, or with ``by_distance`` one per bin of
-    distance to the observed voxels), and store it in the checkpoint's metadata."""
+    split) at ``k`` samples and ``steps`` (default: the checkpoint's) as one table, or with
+    ``by_distance`` one per bin of distance to the observed voxels, and store it in the
+    checkpoint's metadata."""
     from scenesense_explore.predictor.checkpoint import update_metadata
     from scenesense_explore.predictor.evaluation import load_eval_data, predict_votes
     from scenesense_explore.predictor.predict import Predictor
     from scenesense_explore.predictor.scores import calibration
 
     predictor = Predictor.load(checkpoint)
+    k = predictor.config.samples if k is None else k
     data = load_eval_data(data_dir)
     votes = predict_votes(predictor, data, k=k, steps=steps, seed=seed, progress=progress)
     if by_distance:

@@ -103,7 +103,7 @@ def read_config(directory: str | Path) -> tuple[PredictorConfig, dict[str, Any]]
 
 # The config fields that say how to sample, not what the weights are: the settings chosen on
 # validation after training may change them.
-INFERENCE_FIELDS: tuple[str, ...] = ("sampler", "steps", "guidance", "precision")
+INFERENCE_FIELDS: tuple[str, ...] = ("sampler", "steps", "guidance", "precision", "samples")
 
 
 def update_metadata(directory: str | Path, **items: Any) -> Path:

@@ -135,6 +135,7 @@ class PredictorConfig:
     # so the net sees what is known at every step instead of only through inpainting.
     map_input: bool = False
     precision: str = "float32"  # inference number format, one of PRECISIONS
+    samples: int = 4  # K, the samples drawn and voted per prediction
 
     @property
     def in_channels(self) -> int:
@@ -157,6 +158,8 @@ class PredictorConfig:
             raise ValueError(f"steps must be in [1, {self.schedule.num_train_timesteps}]")
         if self.precision not in PRECISIONS:
             raise ValueError(f"unknown precision {self.precision!r}; choose from {PRECISIONS}")
+        if isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 1:
+            raise ValueError(f"samples must be an integer >= 1, got {self.samples!r}")
         if not 0.0 <= self.cond_dropout < 1.0:
             raise ValueError("cond_dropout must be in [0, 1)")
         if self.cross_attention_dim < 1:

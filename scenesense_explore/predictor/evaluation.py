@@ -86,7 +86,9 @@ def evaluate_predictor(
     sampler, steps, guidance = predictor.sampling_settings(
         sampling.pop("sampler", None), sampling.pop("steps", None), sampling.pop("guidance", None)
     )
-    k, seed = sampling.setdefault("k", 4), sampling.setdefault("seed", 0)
+    if sampling.get("k") is None:
+        sampling["k"] = predictor.config.samples
+    k, seed = sampling["k"], sampling.setdefault("seed", 0)
     use_rgbd, inpaint = sampling.get("use_rgbd", True), sampling.get("inpaint", True)
     if not isinstance(data, EvalData):
         data = load_eval_data(data, max_samples)
@@ -137,7 +139,7 @@ def predict_votes(
     predictor: Predictor,
     data: EvalData,
     *,
-    k: int = 4,
+    k: int | None = None,
     steps: int | None = None,
     sampler: str | None = None,
     guidance: float | None = None,

@@ -232,7 +232,7 @@ class Predictor:
         self,
         local_map: np.ndarray,
         rgbd: PointsInput = None,
-        k: int = 4,
+        k: int | None = None,
         steps: int | None = None,
         guidance: float | None = None,
         sampler: str | None = None,
@@ -240,7 +240,8 @@ class Predictor:
         inpaint: bool = True,
         precision: str | None = None,
     ) -> Prediction:
-        """Draw ``k`` completions of ``local_map`` in one batch and vote them.
+        """Draw ``k`` completions of ``local_map`` in one batch and vote them (default: the
+        checkpoint's ``samples``).
 
         ``local_map``: int8 (40, 40, 23) or (N, 40, 40, 23), -1 unknown / 0 free / 1 occupied.
         ``rgbd``: a (P, 6) crop-frame cloud (xyz metres, rgb in [0, 1]) for one map; for a batch,
@@ -250,6 +251,7 @@ class Predictor:
         ``precision``: the denoiser's number format (default: the config's, see PRECISIONS).
         """
         maps, single = check_local_maps(local_map)
+        k = self.config.samples if k is None else k
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
             raise ValueError(f"k must be an integer >= 1, got {k!r}")
         sampler, steps, guidance = self.sampling_settings(sampler, steps, guidance)
@@ -285,7 +287,7 @@ class Predictor:
         self,
         occ_map: OccupancyMap,
         centers: np.ndarray,
-        k: int = 4,
+        k: int | None = None,
         seed: int | None = None,
         **sampling: Any,
     ) -> Prediction:

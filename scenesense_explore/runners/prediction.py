@@ -40,7 +40,7 @@ class PredictionConfig:
     """
 
     source: str = "scenesense"
-    k: int = 4
+    k: int | None = None  # samples voted per window (None: the checkpoint's)
     windows: int = 3
     period_s: float = 1.0
     fixed_latency_s: float = 0.3
@@ -54,7 +54,7 @@ class PredictionConfig:
     def __post_init__(self) -> None:
         if self.source not in SOURCES:
             raise ValueError(f"prediction source must be one of {SOURCES}, got {self.source!r}")
-        if self.k < 1 or self.windows < 1:
+        if (self.k is not None and self.k < 1) or self.windows < 1:
             raise ValueError("k and windows must be >= 1")
         if self.period_s <= 0:
             raise ValueError("period_s must be > 0 seconds")
@@ -102,7 +102,7 @@ class DiffusionSource:
 
     def __init__(
         self,
-        k: int = 4,
+        k: int | None = None,
         steps: int | None = None,
         checkpoint: str | None = None,
         calibrated: bool = True,
