@@ -43,7 +43,8 @@ def parse_setting(text: str) -> tuple[int, int]:
 def time_interleaved(
     predictor, windows: np.ndarray, settings: list[tuple[int, int]], rounds: int
 ) -> dict:
-    """Median seconds of each setting's call, timed in ``rounds`` rounds of every setting."""
+    """Median seconds of each setting's call (after one warm-up each), timed in ``rounds``
+    rounds of every setting; one setting alone is timed right after its scoring."""
     for k, steps in settings:
         predictor.predict(windows, k=k, steps=steps, seed=0)
     times: dict[str, list[float]] = {f"{k}x{steps}": [] for k, steps in settings}
@@ -53,17 +54,6 @@ def time_interleaved(
             predictor.predict(windows, k=k, steps=steps, seed=r + 1)
             times[f"{k}x{steps}"].append(time.perf_counter() - t0)
     return {name: round(float(np.median(t)), 4) for name, t in times.items()}
-
-
-def time_call(predictor, windows: np.ndarray, k: int, steps: int) -> float:
-    """Median seconds of one prediction of ``windows`` in one batch, after one warm-up."""
-    predictor.predict(windows, k=k, steps=steps, seed=0)
-    times = []
-    for i in range(TIMING_REPEATS):
-        t0 = time.perf_counter()
-        predictor.predict(windows, k=k, steps=steps, seed=i + 1)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def level_counts(votes: np.ndarray, gt: np.ndarray, local_map: np.ndarray, k: int) -> dict:
@@ -206,7 +196,7 @@ def main() -> None:
         rows[name] = {
             "k": k,
             "steps": steps,
-            "call_s": round(time_call(predictor, windows, k, steps), 4),
+            "call_s": time_interleaved(predictor, windows, [(k, steps)], TIMING_REPEATS)[name],
             "thresholds": thresholds,
             "best": best,
         }
