@@ -1,9 +1,10 @@
 """Paired comparison of predictor checkpoints on the validation split, with confidence
-intervals: every checkpoint predicts the same frames with the same seeds (K = 4 samples unless
-``NAME=PATH@K`` says otherwise, its own steps and precision, vote >= 0.5), and the differences
-to the first one in F1 on the unobserved part and in the band's false-free / false-occupied
-rates get 95 % intervals from resampling whole houses (the split's shards) and single frames,
-2,000 times each.
+intervals: every checkpoint predicts the same frames with the same seeds (its own samples K
+unless ``NAME=PATH@K`` says otherwise, its own steps and precision), is scored at every vote
+level of its K and at 0.5, and the differences to the first one in F1 on the unobserved part
+and in the band's false-free / false-occupied rates, at vote >= 0.5 and at each checkpoint's
+best level by F1, get 95 % intervals from resampling whole houses (the split's shards) and
+single frames, 2,000 times each.
 
     python experiments/predictor_paired.py --val runs/data/val --stride 2 \\
         --checkpoint v3=scenesense_explore/predictor/weights --checkpoint ft=runs/ft/model \\
@@ -18,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 
-K = 4
 THRESHOLD = 0.5
 RESAMPLES = 2000
 COUNTS = ("tp", "fp", "fn", "band_tp", "band_fp", "band_fn", "band_tn")
@@ -46,6 +46,25 @@ def frame_counts(
         "band_fn": (~bp & bg & bu).sum(axes),
         "band_tn": (~bp & ~bg & bu).sum(axes),
     }
+
+
+def level_counts(votes: np.ndarray, gt: np.ndarray, local_map: np.ndarray, k: int) -> dict:
+    """Per-frame confusion counts with every vote level 1/K ... 1, and 0.5, as the threshold
+    (keyed by the threshold rounded to 4 places)."""
+    thresholds = {round(level / k, 4): level / k for level in range(1, k + 1)} | {0.5: 0.5}
+    return {
+        key: frame_counts(votes, gt, local_map, threshold=t - 1e-6)
+        for key, t in sorted(thresholds.items())
+    }
+
+
+def score_levels(counts: dict, frames: int) -> list[dict]:
+    """SCORES at every threshold of ``level_counts``."""
+    rows = []
+    for threshold, at in counts.items():
+        values = pooled(at, np.arange(frames)).round(4).tolist()
+        rows.append({"threshold": threshold, **dict(zip(SCORES, values, strict=True))})
+    return rows
 
 
 def pooled(counts: dict, idx: np.ndarray) -> np.ndarray:
@@ -98,12 +117,15 @@ def shard_houses(folder: Path) -> np.ndarray:
     return np.concatenate([np.full(len(read_shard(p)["gt"]), i) for i, p in enumerate(shards)])
 
 
-def parse_checkpoint(item: str) -> tuple[str, str, int]:
-    """``NAME=PATH`` or ``NAME=PATH@K``: the name, the checkpoint and the samples per vote."""
+def parse_checkpoint(item: str) -> tuple[str, str, int | None]:
+    """``NAME=PATH`` or ``NAME=PATH@K``: the name, the checkpoint and the samples per vote
+    (None: the checkpoint's own)."""
     name, sep, path = item.partition("=")
-    k = str(K)
-    if "@" in path:
-        path, _, k = path.rpartition("@")
+    if "@" not in path:
+        if not (sep and name and path):
+            raise ValueError(f"--checkpoint wants NAME=PATH[@K], got {item!r}")
+        return name, path, None
+    path, _, k = path.rpartition("@")
     if not (sep and name and path):
         raise ValueError(f"--checkpoint wants NAME=PATH[@K], got {item!r}")
     if not k.isdigit() or int(k) < 1:
@@ -131,18 +153,21 @@ def main() -> None:
         checkpoints = [parse_checkpoint(item) for item in args.checkpoint]
     except ValueError as exc:
         parser.error(str(exc))
-    counts, scores = {}, {}
+    at_half, at_best, scores, levels, best, samples, steps = {}, {}, {}, {}, {}, {}, {}
     for name, path, k in checkpoints:
-        votes = predict_votes(Predictor.load(path), data, k=k, seed=args.seed)
-        counts[name] = frame_counts(votes, data.gt, data.local_map)
-        scores[name] = dict(
-            zip(
-                SCORES,
-                pooled(counts[name], np.arange(len(house))).round(4).tolist(),
-                strict=True,
-            )
+        predictor = Predictor.load(path)
+        samples[name] = k or predictor.config.samples
+        steps[name] = predictor.config.steps
+        votes = predict_votes(predictor, data, k=samples[name], seed=args.seed)
+        counts = level_counts(votes, data.gt, data.local_map, samples[name])
+        del votes
+        levels[name] = score_levels(counts, len(house))
+        best[name] = max(levels[name], key=lambda r: r["f1_unobserved"])
+        at_half[name], at_best[name] = counts[THRESHOLD], counts[best[name]["threshold"]]
+        scores[name] = next(
+            {s: r[s] for s in SCORES} for r in levels[name] if r["threshold"] == THRESHOLD
         )
-    names = list(counts)
+    names = list(scores)
     result = {
         "val": str(args.val),
         "stride": args.stride,
@@ -150,10 +175,18 @@ def main() -> None:
         "houses": len(np.unique(house)),
         "threshold": THRESHOLD,
         "checkpoints": {name: path for name, path, _ in checkpoints},
-        "samples": {name: k for name, _, k in checkpoints},
+        "samples": samples,
+        "steps": steps,
         "scores": scores,
+        "best": best,
+        "levels": levels,
         "against": names[0],
-        "differences": {n: paired_intervals(counts[names[0]], counts[n], house) for n in names[1:]},
+        "differences": {
+            n: paired_intervals(at_half[names[0]], at_half[n], house) for n in names[1:]
+        },
+        "differences_at_best": {
+            n: paired_intervals(at_best[names[0]], at_best[n], house) for n in names[1:]
+        },
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2))

@@ -25,7 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from predictor_paired import SCORES, frame_counts, paired_intervals, pooled, shard_houses
+from predictor_paired import level_counts, paired_intervals, score_levels, shard_houses
 from predictor_paired import validation_parser as base_parser
 
 WINDOWS = 4  # the speed budget's windows per call
@@ -54,25 +54,6 @@ def time_interleaved(
             predictor.predict(windows, k=k, steps=steps, seed=r + 1)
             times[f"{k}x{steps}"].append(time.perf_counter() - t0)
     return {name: round(float(np.median(t)), 4) for name, t in times.items()}
-
-
-def level_counts(votes: np.ndarray, gt: np.ndarray, local_map: np.ndarray, k: int) -> dict:
-    """Per-frame confusion counts with every vote level 1/K ... 1, and 0.5, as the threshold
-    (keyed by the threshold rounded to 4 places)."""
-    thresholds = {round(level / k, 4): level / k for level in range(1, k + 1)} | {0.5: 0.5}
-    return {
-        key: frame_counts(votes, gt, local_map, threshold=t - 1e-6)
-        for key, t in sorted(thresholds.items())
-    }
-
-
-def score_levels(counts: dict, frames: int) -> list[dict]:
-    """SCORES at every threshold of ``level_counts``."""
-    rows = []
-    for threshold, at in counts.items():
-        values = pooled(at, np.arange(frames)).round(4).tolist()
-        rows.append({"threshold": threshold, **dict(zip(SCORES, values, strict=True))})
-    return rows
 
 
 def markdown(result: dict) -> str:
