@@ -97,6 +97,21 @@ def paired_intervals(base: dict, other: dict, house: np.ndarray, seed: int = 0) 
     return out
 
 
+def against_first(at_half: dict, at_best: dict, house: np.ndarray) -> dict:
+    """The paired differences of every entry to the first, at vote >= 0.5 and at each one's
+    best level (both dicts: name to ``frame_counts``, in the same order)."""
+    names = list(at_half)
+    return {
+        "against": names[0],
+        "differences": {
+            n: paired_intervals(at_half[names[0]], at_half[n], house) for n in names[1:]
+        },
+        "differences_at_best": {
+            n: paired_intervals(at_best[names[0]], at_best[n], house) for n in names[1:]
+        },
+    }
+
+
 def validation_parser(description: str) -> argparse.ArgumentParser:
     """The options every single-checkpoint validation analysis takes: the split, the
     checkpoint (default: the shipped one), the seed and the output folder."""
@@ -167,7 +182,6 @@ def main() -> None:
         scores[name] = next(
             {s: r[s] for s in SCORES} for r in levels[name] if r["threshold"] == THRESHOLD
         )
-    names = list(scores)
     result = {
         "val": str(args.val),
         "stride": args.stride,
@@ -180,13 +194,7 @@ def main() -> None:
         "scores": scores,
         "best": best,
         "levels": levels,
-        "against": names[0],
-        "differences": {
-            n: paired_intervals(at_half[names[0]], at_half[n], house) for n in names[1:]
-        },
-        "differences_at_best": {
-            n: paired_intervals(at_best[names[0]], at_best[n], house) for n in names[1:]
-        },
+        **against_first(at_half, at_best, house),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2))

@@ -25,7 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from predictor_paired import level_counts, paired_intervals, score_levels, shard_houses
+from predictor_paired import against_first, level_counts, score_levels, shard_houses
 from predictor_paired import validation_parser as base_parser
 
 WINDOWS = 4  # the speed budget's windows per call
@@ -181,7 +181,6 @@ def main() -> None:
             "thresholds": thresholds,
             "best": best,
         }
-    names = list(rows)
     result = {
         "val": str(args.val),
         "stride": args.stride,
@@ -191,13 +190,7 @@ def main() -> None:
         "checkpoint": str(args.checkpoint or "the shipped default"),
         "precision": predictor.config.precision,
         "settings": rows,
-        "against": names[0],
-        "differences": {
-            n: paired_intervals(at_half[names[0]], at_half[n], house) for n in names[1:]
-        },
-        "differences_at_best": {
-            n: paired_intervals(at_best[names[0]], at_best[n], house) for n in names[1:]
-        },
+        **against_first(at_half, at_best, house),
     }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "samples.json").write_text(json.dumps(result, indent=2))
