@@ -129,6 +129,20 @@ def test_the_shipped_sweep_configs_load():
     assert config.reference_of("optimistic-rh") == "optimistic"
 
 
+SWEEP_CONFIGS = sorted(
+    path
+    for path in (Path(__file__).parent.parent / "experiments").glob("*.toml")
+    if path.name != "headline.toml"  # experiments/headline.py's own format, not a sweep's
+)
+
+
+@pytest.mark.parametrize("path", SWEEP_CONFIGS, ids=lambda path: path.name)
+def test_every_experiment_sweep_config_loads(path):
+    """Each committed sweep config still parses under today's code, so its command reruns."""
+    config = SweepConfig.from_toml(path)
+    assert config.jobs()
+
+
 # ---------------------------------------------------------------------- results file
 def test_results_file_survives_a_cut_line(tmp_path):
     path = tmp_path / RESULTS_FILE
