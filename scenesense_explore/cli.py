@@ -287,14 +287,18 @@ def cmd_datagen(args: argparse.Namespace) -> int:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    """Fit a checkpoint's vote -> probability table on a validation split and store it."""
+    """Fit a checkpoint's vote -> probability calibration on a validation split and store it."""
     from scenesense_explore.predictor import calibrate_checkpoint
     from scenesense_explore.predictor.scores import distance_spans, span_label
 
-    fitted = calibrate_checkpoint(
-        args.checkpoint, args.data, k=args.k, steps=args.steps, by_distance=args.by_distance
-    )
-    if args.by_distance:
+    kind = "distance" if args.by_distance else args.kind
+    fitted = calibrate_checkpoint(args.checkpoint, args.data, k=args.k, steps=args.steps, kind=kind)
+    if kind == "context":
+        hidden = [w.shape[0] for w in fitted.weights[:-1]]
+        print(f"context MLP on {len(fitted.features)} features, hidden layers {hidden}")
+        print(f"stored in {args.checkpoint / 'config.json'}")
+        return 0
+    if kind == "distance":
         named = [
             (f"{span_label(lo, hi)} m", table)
             for (lo, hi), table in zip(distance_spans(fitted.edges_m), fitted.tables, strict=True)
@@ -445,6 +449,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 CLI_PRESETS = ("lean", "lean-map", "paper")
 CLI_PRECISIONS = ("float32", "bfloat16")  # the predictor's PRECISIONS (a test checks)
+CLI_CALIBRATIONS = ("levels", "distance", "context")  # the predictor's CALIBRATIONS (ditto)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -658,10 +663,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--steps", type=int, default=None, help="sampler steps (default: preset's)")
     p.add_argument(
-        "--by-distance",
-        action="store_true",
-        help="one table per bin of distance to the nearest observed voxel",
+        "--kind",
+        choices=CLI_CALIBRATIONS,
+        default="levels",
+        help="one vote table; one per bin of distance to the nearest observed voxel; or a "
+        "small MLP on the vote's neighbourhood",
     )
+    p.add_argument("--by-distance", action="store_true", help="the same as --kind distance")
     p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser("predict-eval", help="score the predictor against the running map")

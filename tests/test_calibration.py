@@ -4,6 +4,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from scenesense_explore.predictor.calibration import DistanceCalibration, VoteCalibration
+from scenesense_explore.predictor.context import CONTEXT_FEATURES, ContextCalibration
 from scenesense_explore.predictor.scores import calibration
 
 
@@ -57,8 +58,8 @@ def test_bad_tables_are_refused():
         VoteCalibration.from_dict({"votes": [0, 1]})
 
 
-@pytest.mark.parametrize("by_distance", [False, True])
-def test_calibrate_checkpoint_stores_the_table_and_the_planner_reads_it(tmp_path, by_distance):
+@pytest.mark.parametrize("kind", ["levels", "distance", "context"])
+def test_calibrate_checkpoint_stores_the_table_and_the_planner_reads_it(tmp_path, kind):
     import torch
 
     from scenesense_explore.cli import main
@@ -81,12 +82,15 @@ def test_calibrate_checkpoint_stores_the_table_and_the_planner_reads_it(tmp_path
     write_shard(tmp_path / "val" / "a.npz", local_map, gt)
     assert Predictor.load(ckpt).calibration is None
     args = ["calibrate", "--checkpoint", str(ckpt), "--data", str(tmp_path / "val")]
-    assert main(args + ["--by-distance"] * by_distance) == 0
+    assert main(args + ["--kind", kind]) == 0
     predictor = Predictor.load(ckpt)
     cal = predictor.calibration
     assert predictor.metadata["vote_calibration"]["data"] == str(tmp_path / "val")
-    if by_distance:
-        assert isinstance(cal, DistanceCalibration) and len(cal.tables) == 4
+    if kind != "levels":
+        if kind == "distance":
+            assert isinstance(cal, DistanceCalibration) and len(cal.tables) == 4
+        else:
+            assert isinstance(cal, ContextCalibration)
         window = rng.integers(0, 5, size=(2, 40, 40, 23)).astype(np.float32) / 4
         seen = local_map[:2] != -1
         window[seen] = local_map[:2][seen]
@@ -192,3 +196,94 @@ def test_bad_distance_calibrations_are_refused():
         calibration_from_dict({"tables": [table.to_dict()]})
     with pytest.raises(ValueError, match="matching windows"):
         DistanceCalibration((0.2,), (table, table)).apply(np.zeros(4), np.zeros(4, bool))
+
+
+# ---------------------------------------------------------------------- context MLP
+def context_world(seed: int, n: int = 16):
+    """Maps observed up to x = 9 and noisy votes of a truth of solid blocks: a voxel's
+    neighbours' votes say more about it than its own vote does."""
+    rng = np.random.default_rng(seed)
+    blocks = rng.random((n, 10, 10, 23)) < 0.35
+    truth = blocks.repeat(4, axis=1).repeat(4, axis=2)
+    local_map = np.full(truth.shape, -1, np.int8)
+    local_map[:, :10] = truth[:, :10]
+    k = 4
+    samples = rng.random((k, *truth.shape)) < np.where(truth, 0.6, 0.3)
+    vote = samples.mean(0).astype(np.float32)
+    observed = local_map != -1
+    vote[observed] = local_map[observed]
+    return vote, truth, local_map, k
+
+
+def log_loss(prob: np.ndarray, truth: np.ndarray) -> float:
+    prob = np.clip(prob, 1e-4, 1 - 1e-4)
+    return float(-np.mean(np.where(truth, np.log(prob), np.log(1 - prob))))
+
+
+def test_context_calibration_reads_the_neighbourhood_better_than_a_vote_table():
+    import torch
+
+    vote, truth, local_map, k = context_world(0)
+    state = torch.random.get_rng_state()
+    context = ContextCalibration.fit(vote, truth, local_map, seed=0, voxels=300_000)
+    assert torch.equal(torch.random.get_rng_state(), state)  # global RNG untouched
+    table = VoteCalibration.from_levels(calibration(vote, truth, local_map, k))
+    held_vote, held_truth, held_map, _ = context_world(1, n=4)
+    observed = held_map != -1
+    unknown = ~observed
+    by_context = context.apply(held_vote, observed)[unknown]
+    by_table = table.apply(held_vote, observed)[unknown]
+    assert log_loss(by_context, held_truth[unknown]) < 0.9 * log_loss(by_table, held_truth[unknown])
+    # the same seed fits the same weights
+    again = ContextCalibration.fit(vote, truth, local_map, seed=0, voxels=300_000)
+    assert again == context
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10_000), batched=st.booleans())
+def test_context_calibration_keeps_observed_voxels_and_round_trips(seed, batched):
+    from scenesense_explore.predictor.calibration import calibration_from_dict
+
+    rng = np.random.default_rng(seed)
+    n, hidden = len(CONTEXT_FEATURES), 4
+    cal = ContextCalibration(
+        CONTEXT_FEATURES,
+        tuple(rng.random(n)),
+        tuple(rng.random(n) + 0.1),
+        tuple(
+            rng.normal(size=s).astype(np.float32)
+            for s in [(hidden, n), (hidden, hidden), (1, hidden)]
+        ),
+        tuple(rng.normal(size=s).astype(np.float32) for s in [(hidden,), (hidden,), (1,)]),
+    )
+    assert calibration_from_dict(cal.to_dict()) == cal
+    shape = (2, 40, 40, 23) if batched else (40, 40, 23)
+    vote = rng.integers(0, 5, size=shape).astype(np.float32) / 4
+    observed = rng.random(shape) < rng.random()
+    vote[observed] = np.round(vote[observed])
+    prob = cal.apply(vote, observed)
+    np.testing.assert_array_equal(prob[observed], vote[observed])
+    assert prob.shape == shape and prob.dtype == np.float32
+    assert prob.min() >= 0 and prob.max() <= 1
+    if batched:  # a window reads the same alone as in a batch
+        np.testing.assert_allclose(cal.apply(vote[1], observed[1]), prob[1], atol=1e-6)
+
+
+def test_bad_context_calibrations_are_refused():
+    from scenesense_explore.predictor.calibration import calibration_from_dict
+
+    vote, truth, local_map, _ = context_world(2, n=2)
+    good = ContextCalibration.fit(vote, truth, local_map, seed=0, voxels=20_000).to_dict()
+    with pytest.raises(ValueError, match="fit it again"):
+        calibration_from_dict({**good, "features": good["features"][:-1]})
+    with pytest.raises(ValueError, match="does not chain"):
+        calibration_from_dict({**good, "weights": good["weights"][::-1]})
+    with pytest.raises(ValueError, match="invalid context"):
+        calibration_from_dict({"kind": "context", "mean": []})
+    with pytest.raises(ValueError, match="finite"):
+        bad = [np.full_like(np.asarray(w), np.nan).tolist() for w in good["weights"]]
+        calibration_from_dict({**good, "weights": bad})
+    with pytest.raises(ValueError, match="no unobserved"):
+        ContextCalibration.fit(vote, truth, np.zeros_like(local_map))
+    with pytest.raises(ValueError, match="matching windows"):
+        ContextCalibration.from_dict(good).apply(np.zeros(4), np.zeros(4, bool))

@@ -156,8 +156,10 @@ def test_importing_the_package_changes_no_global_state():
 
 
 def test_cli_presets_are_the_predictors():
-    from scenesense_explore.cli import CLI_PRECISIONS, CLI_PRESETS
+    from scenesense_explore.cli import CLI_CALIBRATIONS, CLI_PRECISIONS, CLI_PRESETS
+    from scenesense_explore.predictor.calibration import CALIBRATIONS
     from scenesense_explore.predictor.config import PRECISIONS, PRESETS
 
     assert CLI_PRESETS == PRESETS
     assert CLI_PRECISIONS == PRECISIONS
+    assert CLI_CALIBRATIONS == CALIBRATIONS

@@ -31,6 +31,7 @@ from scenesense_explore.predictor.config import (
     UNetConfig,
     preset,
 )
+from scenesense_explore.predictor.context import ContextCalibration
 from scenesense_explore.predictor.data import load_shards, write_shard
 from scenesense_explore.predictor.evaluation import evaluate_predictor, load_eval_data
 from scenesense_explore.predictor.model import OccupancyDenoiser, build_model
@@ -45,6 +46,7 @@ __all__ = [
     "SAMPLERS",
     "CheckpointError",
     "CheckpointNotFoundError",
+    "ContextCalibration",
     "DistanceCalibration",
     "NoiseScheduleConfig",
     "OccupancyDenoiser",

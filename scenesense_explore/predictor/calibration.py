@@ -7,6 +7,8 @@ vote to that share, interpolating between levels (so other K read the same table
 :class:`DistanceCalibration` keeps one such table per bin of distance to the nearest observed
 voxel, because the same vote means less far from what the robot has seen (on validation, vote
 0.75 was 89 % occupied within 0.2 m of an observed voxel and 36 % at 0.5-1 m).
+:class:`~scenesense_explore.predictor.context.ContextCalibration` reads the vote's whole
+neighbourhood. :func:`calibrate_checkpoint` fits any of the three (``CALIBRATIONS``).
 """
 
 from __future__ import annotations
@@ -18,8 +20,12 @@ from typing import Any
 
 import numpy as np
 
+from scenesense_explore.predictor.context import ContextCalibration
+
 METADATA_KEY = "vote_calibration"  # where a checkpoint's config.json keeps its table
 PRIOR_VOXELS = 200  # a distance bin's level is pulled towards the pooled table by this many voxels
+# what ``calibrate_checkpoint`` fits: one vote table, one per distance bin, the context MLP
+CALIBRATIONS = ("levels", "distance", "context")
 
 
 @dataclass(frozen=True)
@@ -162,11 +168,14 @@ class DistanceCalibration:
             raise ValueError(f"invalid distance calibration: {exc}") from exc
 
 
-Calibration = VoteCalibration | DistanceCalibration
+Calibration = VoteCalibration | DistanceCalibration | ContextCalibration
 
 
 def calibration_from_dict(data: Mapping[str, Any]) -> Calibration:
-    """The calibration a checkpoint's metadata holds: per distance bin or one table."""
+    """The calibration a checkpoint's metadata holds: the context MLP, per distance bin or
+    one table."""
+    if data.get("kind") == "context":
+        return ContextCalibration.from_dict(data)
     if "tables" in data:
         return DistanceCalibration.from_dict(data)
     return VoteCalibration.from_dict(data)
@@ -196,24 +205,28 @@ def calibrate_checkpoint(
     k: int | None = None,
     steps: int | None = None,
     seed: int = 0,
-    by_distance: bool = False,
+    kind: str = "levels",
     progress: bool = True,
 ) -> Calibration:
     """Fit the vote calibration of ``checkpoint`` on the frames of ``data_dir`` (a validation
-    split) at ``k`` samples and ``steps`` (default: the checkpoint's) as one table, or with
-    ``by_distance`` one per bin of distance to the observed voxels, and store it in the
-    checkpoint's metadata."""
+    split) at ``k`` samples and ``steps`` (default: the checkpoint's), of a ``kind`` of
+    ``CALIBRATIONS`` (one table; one per bin of distance to the observed voxels; the context
+    MLP), and store it in the checkpoint's metadata."""
     from scenesense_explore.predictor.checkpoint import update_metadata
     from scenesense_explore.predictor.evaluation import load_eval_data, predict_votes
     from scenesense_explore.predictor.predict import Predictor
     from scenesense_explore.predictor.scores import calibration
 
+    if kind not in CALIBRATIONS:
+        raise ValueError(f"unknown calibration kind {kind!r}; choose from {CALIBRATIONS}")
     predictor = Predictor.load(checkpoint)
     k = predictor.config.samples if k is None else k
     data = load_eval_data(data_dir)
     votes = predict_votes(predictor, data, k=k, steps=steps, seed=seed, progress=progress)
-    if by_distance:
-        fitted: Calibration = DistanceCalibration.fit(votes, data.gt, data.local_map, k)
+    if kind == "context":
+        fitted: Calibration = ContextCalibration.fit(votes, data.gt, data.local_map, seed)
+    elif kind == "distance":
+        fitted = DistanceCalibration.fit(votes, data.gt, data.local_map, k)
     else:
         fitted = VoteCalibration.from_levels(calibration(votes, data.gt, data.local_map, k))
     record = {**fitted.to_dict(), "data": str(data_dir), "k": k, "steps": steps, "seed": seed}

@@ -1,0 +1,168 @@
+"""Does the vote's neighbourhood make a better occupancy probability than the vote alone?
+On the validation split only: the checkpoint's votes (its own K and steps) on every n-th frame,
+and the context MLP of ``scenesense_explore.predictor.context`` (the vote's neighbourhood means,
+distances to observed space, height, ...) fitted on half of the houses and scored on the other
+half, both ways (cross-fitting, so no voxel is scored by a model that saw its house). Against
+it, on the same held-out voxels: the raw vote levels and the per-distance vote tables
+(``DistanceCalibration``, cross-fitted the same way). Reported: the band's false-free /
+false-occupied rates and F1 on the unobserved part at every threshold, and whether any
+threshold meets the issue's goal (false-free <= 0.15 and false-occupied <= 0.10).
+
+    python experiments/vote_context.py --val runs/data/val --stride 2 \\
+        --cache runs/vote_context/votes.npz --out experiments/results/predictor_v3/context
+
+``--cache`` keeps the votes, so a rerun skips the prediction.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from predictor_paired import shard_houses
+from predictor_paired import validation_parser as base_parser
+
+GOAL_FALSE_FREE, GOAL_FALSE_OCCUPIED = 0.15, 0.10
+THRESHOLDS = np.round(np.arange(0.02, 0.99, 0.02), 2)
+
+
+def curve(prob: np.ndarray, truth: np.ndarray, band: np.ndarray) -> list[dict]:
+    """Band false-free / false-occupied and F1 (all unknown voxels) at every threshold."""
+    rows = []
+    for t in THRESHOLDS:
+        pred = prob >= t - 1e-6
+        tp, fp, fn = (pred & truth).sum(), (pred & ~truth).sum(), (~pred & truth).sum()
+        bp, bt = pred[band], truth[band]
+        rows.append(
+            {
+                "threshold": float(t),
+                "f1_unobserved": round(float(2 * tp / (2 * tp + fp + fn)), 4),
+                "band_false_free": round(float((~bp & bt).sum() / bt.sum()), 4),
+                "band_false_occupied": round(float((bp & ~bt).sum() / (~bt).sum()), 4),
+            }
+        )
+    return rows
+
+
+def summary(rows: list[dict]) -> dict:
+    """The best F1, and the lowest false-free with false-occupied within the goal."""
+    best = max(rows, key=lambda r: r["f1_unobserved"])
+    within = [r for r in rows if r["band_false_occupied"] <= GOAL_FALSE_OCCUPIED]
+    lowest = min(within, key=lambda r: r["band_false_free"]) if within else None
+    meets = [
+        r["threshold"]
+        for r in rows
+        if r["band_false_free"] <= GOAL_FALSE_FREE
+        and r["band_false_occupied"] <= GOAL_FALSE_OCCUPIED
+    ]
+    return {
+        "best_f1": best,
+        "lowest_false_free_within_fo_goal": lowest,
+        "thresholds_meeting_goal": meets,
+    }
+
+
+def plot(results: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    for name, rows in results.items():
+        ax.plot(
+            [r["band_false_occupied"] for r in rows],
+            [r["band_false_free"] for r in rows],
+            marker=".",
+            label=name,
+        )
+    ax.axvspan(0, GOAL_FALSE_OCCUPIED, ymax=GOAL_FALSE_FREE / 0.6, color="tab:green", alpha=0.2)
+    ax.set(
+        xlabel="band false-occupied",
+        ylabel="band false-free",
+        xlim=(0, 0.6),
+        ylim=(0, 0.6),
+        title="held-out validation houses (cross-fitted)",
+    )
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def load_votes(args, data) -> np.ndarray:
+    from scenesense_explore.predictor import Predictor
+    from scenesense_explore.predictor.evaluation import predict_votes
+
+    if args.cache and args.cache.is_file():
+        return np.load(args.cache)["votes"]
+    votes = predict_votes(Predictor.load(args.checkpoint), data, seed=args.seed)
+    if args.cache:
+        args.cache.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(args.cache, votes=votes)
+    return votes
+
+
+def main() -> None:
+    from scenesense_explore.mapping import UNKNOWN
+    from scenesense_explore.predictor import (
+        ContextCalibration,
+        DistanceCalibration,
+        Predictor,
+        load_eval_data,
+    )
+    from scenesense_explore.predictor.context import CONTEXT_FEATURES
+    from scenesense_explore.predictor.evaluation import EvalData
+    from scenesense_explore.predictor.scores import BAND_LAYERS
+
+    parser = base_parser(__doc__.splitlines()[0])
+    parser.add_argument("--stride", type=int, default=2, help="score every n-th frame")
+    parser.add_argument("--cache", type=Path, default=None, help="npz of the votes")
+    args = parser.parse_args()
+    full = load_eval_data(args.val)
+    data = EvalData(full.local_map[:: args.stride], full.gt[:: args.stride], None)
+    house = shard_houses(args.val)[:: args.stride]
+    k = Predictor.load(args.checkpoint).config.samples
+    votes = load_votes(args, data)
+    unknown = data.local_map == UNKNOWN
+    band = np.zeros_like(unknown)
+    band[..., BAND_LAYERS] = True
+    houses = np.unique(house)
+    folds = [houses[0::2], houses[1::2]]
+    context = np.empty(votes.shape, np.float32)
+    by_distance = np.empty(votes.shape, np.float32)
+    for i, held in enumerate(folds):
+        test_frames = np.isin(house, held)
+        fit = (votes[~test_frames], data.gt[~test_frames], data.local_map[~test_frames])
+        held_out = (votes[test_frames], ~unknown[test_frames])
+        context[test_frames] = ContextCalibration.fit(*fit, seed=args.seed + i).apply(*held_out)
+        by_distance[test_frames] = DistanceCalibration.fit(*fit, k).apply(*held_out)
+    truth, band_u = data.gt[unknown], band[unknown]
+    results = {
+        "vote": curve(votes[unknown], truth, band_u),
+        "distance tables": curve(by_distance[unknown], truth, band_u),
+        "context MLP": curve(context[unknown], truth, band_u),
+    }
+    record = {
+        "val": str(args.val),
+        "stride": args.stride,
+        "frames": len(house),
+        "houses": len(houses),
+        "samples": k,
+        "features": list(CONTEXT_FEATURES),
+        "summary": {name: summary(rows) for name, rows in results.items()},
+        "curves": results,
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "context.json").write_text(json.dumps(record, indent=2))
+    plot(results, args.out / "context.png")
+    print(json.dumps(record["summary"], indent=2))
+
+
+if __name__ == "__main__":
+    main()

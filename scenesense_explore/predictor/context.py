@@ -1,0 +1,239 @@
+"""The vote in its neighbourhood as a probability: a small MLP fitted on validation frames.
+
+A vote of K samples is a noisy estimate, and the same vote means different things next to an
+observed wall and deep in unseen space. :class:`ContextCalibration` reads, for each unobserved
+voxel, the vote, its means over neighbourhoods of growing size, the distances to the nearest
+observed (occupied, free) voxel, the observed occupancy around it, its height and its distance
+to the window's edge (``CONTEXT_FEATURES``), and maps them to the share of such voxels truly
+occupied with a 2-layer MLP fitted on validation (logistic loss). Only the vote and the mask of
+observed voxels go in (an observed voxel's vote is its state, since the samples are inpainted),
+so it stands wherever a vote table does; observed voxels keep their 0 or 1. Its weights are a
+few thousand numbers kept as JSON in the checkpoint's config; nothing is unpickled.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+
+CONTEXT_FEATURES = (
+    "vote",
+    "vote_mean_3x3x3",
+    "vote_mean_5x5_layer",
+    "column_band_vote",
+    "distance_observed_m",
+    "distance_observed_occupied_m",
+    "distance_observed_free_m",
+    "height",
+    "distance_to_edge_m",
+    "vote_mean_9x9_layer",
+    "observed_occupied_5x5x5",
+    "observed_free_5x5x5",
+    "vote_mean_17x17_layer",
+    "observed_occupied_9x9_layer",
+    "column_band_observed_occupied",
+    "vote_max_3x3x3",
+)
+DISTANCE_CLIP_M = 2.0  # distances beyond this read as this far
+HIDDEN = 32  # units of each of the MLP's two hidden layers
+FIT_VOXELS = 1_500_000  # unobserved voxels sampled for the fit
+FIT_EPOCHS = 4
+FIT_BATCH = 8192
+FIT_LR = 3e-3
+
+
+def context_features(vote: np.ndarray, observed: np.ndarray, voxel_size: float) -> np.ndarray:
+    """(N, 40, 40, 23, len(CONTEXT_FEATURES)) float32 features of every voxel of (N, 40, 40,
+    23) votes and observed masks."""
+    from scenesense_explore.predictor.scores import BAND_LAYERS
+
+    vote = np.asarray(vote, np.float32)
+    observed = np.asarray(observed, bool)
+    n, nx, ny, nz = vote.shape
+    occupied = observed & (vote >= 0.5)
+    out = np.empty((*vote.shape, len(CONTEXT_FEATURES)), np.float32)
+
+    def vote_mean(size: tuple[int, int, int]) -> np.ndarray:
+        return ndimage.uniform_filter(vote, size=(1, *size), mode="nearest")
+
+    def share(mask: np.ndarray, size: tuple[int, int, int]) -> np.ndarray:
+        return ndimage.uniform_filter(mask.astype(np.float32), size=(1, *size), mode="constant")
+
+    out[..., 0] = vote
+    out[..., 1] = vote_mean((3, 3, 3))
+    out[..., 2] = vote_mean((5, 5, 1))
+    out[..., 3] = vote[..., BAND_LAYERS].mean(axis=3, keepdims=True)
+    for j, mask in enumerate((observed, occupied, observed & ~occupied)):
+        for i in range(n):
+            if mask[i].any():
+                distance = ndimage.distance_transform_edt(~mask[i]) * voxel_size
+                out[i, ..., 4 + j] = np.minimum(distance, DISTANCE_CLIP_M)
+            else:
+                out[i, ..., 4 + j] = DISTANCE_CLIP_M
+    out[..., 7] = np.arange(nz, dtype=np.float32) / max(nz - 1, 1)
+    ix, iy = np.arange(nx), np.arange(ny)
+    edge = np.minimum.outer(np.minimum(ix, nx - 1 - ix), np.minimum(iy, ny - 1 - iy))
+    out[..., 8] = (edge * voxel_size)[:, :, None]
+    out[..., 9] = vote_mean((9, 9, 1))
+    out[..., 10] = share(occupied, (5, 5, 5))
+    out[..., 11] = share(observed & ~occupied, (5, 5, 5))
+    out[..., 12] = vote_mean((17, 17, 1))
+    out[..., 13] = share(occupied, (9, 9, 1))
+    out[..., 14] = occupied[..., BAND_LAYERS].mean(axis=3, keepdims=True)
+    out[..., 15] = ndimage.maximum_filter(vote, size=(1, 3, 3, 3), mode="nearest")
+    return out
+
+
+def _silu(x: np.ndarray) -> np.ndarray:
+    return x / (1.0 + np.exp(-x))
+
+
+@dataclass(frozen=True)
+class ContextCalibration:
+    """Occupancy probability of an unobserved voxel from its ``CONTEXT_FEATURES``: features
+    standardised by ``mean`` / ``std``, then Linear-SiLU-Linear-SiLU-Linear-sigmoid with the
+    (out, in) ``weights`` and ``biases`` of each layer."""
+
+    features: tuple[str, ...]
+    mean: tuple[float, ...]
+    std: tuple[float, ...]
+    weights: tuple[np.ndarray, ...]
+    biases: tuple[np.ndarray, ...]
+
+    def __post_init__(self) -> None:
+        if tuple(self.features) != CONTEXT_FEATURES:
+            raise ValueError(
+                f"context calibration made for features {list(self.features)}, this code "
+                f"computes {list(CONTEXT_FEATURES)}: fit it again (`calibrate --kind context`)"
+            )
+        n = len(CONTEXT_FEATURES)
+        if len(self.mean) != n or len(self.std) != n or min(self.std) <= 0:
+            raise ValueError(f"context calibration needs {n} means and positive stds")
+        if len(self.weights) != 3 or len(self.biases) != 3:
+            raise ValueError("context calibration needs 3 layers")
+        fan_in = n
+        for w, b in zip(self.weights, self.biases, strict=True):
+            if w.ndim != 2 or w.shape[1] != fan_in or b.shape != (w.shape[0],):
+                raise ValueError(f"context calibration layer of shape {w.shape} does not chain")
+            if not (np.isfinite(w).all() and np.isfinite(b).all()):
+                raise ValueError("context calibration weights must be finite")
+            fan_in = w.shape[0]
+        if fan_in != 1:
+            raise ValueError("context calibration must end in one output")
+
+    def probability(self, features: np.ndarray) -> np.ndarray:
+        """(M,) probabilities of (M, len(CONTEXT_FEATURES)) features."""
+        h = (features - np.asarray(self.mean, np.float32)) / np.asarray(self.std, np.float32)
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            h = h @ w.T + b
+            if i < len(self.weights) - 1:
+                h = _silu(h)
+        return (1.0 / (1.0 + np.exp(-h[:, 0]))).astype(np.float32)
+
+    def apply(self, vote: np.ndarray, observed: np.ndarray) -> np.ndarray:
+        """The probability of a prediction's voxels, as ``VoteCalibration.apply``: the
+        unobserved ones from their context, the ``observed`` ones keeping their 0 or 1;
+        ``vote`` and ``observed`` are (40, 40, 23) windows or batches of them."""
+        from scenesense_explore.predictor.config import VOXEL_SIZE_M
+
+        vote, observed = np.asarray(vote, np.float32), np.asarray(observed, bool)
+        if vote.shape != observed.shape or vote.ndim not in (3, 4):
+            raise ValueError(
+                f"vote and observed must be matching windows, got {vote.shape}, {observed.shape}"
+            )
+        batch_vote = vote if vote.ndim == 4 else vote[None]
+        batch_observed = observed if observed.ndim == 4 else observed[None]
+        out = batch_vote.copy()
+        unknown = ~batch_observed
+        if unknown.any():
+            features = context_features(batch_vote, batch_observed, VOXEL_SIZE_M)
+            out[unknown] = self.probability(features[unknown])
+        return out.reshape(vote.shape)
+
+    @classmethod
+    def fit(
+        cls,
+        vote: np.ndarray,
+        gt: np.ndarray,
+        local_map: np.ndarray,
+        seed: int = 0,
+        voxels: int = FIT_VOXELS,
+    ) -> ContextCalibration:
+        """Fit on (N, 40, 40, 23) votes, truths and maps (their unobserved voxels, at most
+        ``voxels`` of them drawn at random), seeded; torch's global random state is left
+        as it was."""
+        import torch
+
+        from scenesense_explore.mapping import UNKNOWN
+        from scenesense_explore.predictor.config import VOXEL_SIZE_M
+
+        unknown = np.asarray(local_map) == UNKNOWN
+        if not unknown.any():
+            raise ValueError("no unobserved voxels to fit a context calibration on")
+        features = context_features(vote, ~unknown, VOXEL_SIZE_M)[unknown]
+        truth = np.asarray(gt, bool)[unknown]
+        rng = np.random.default_rng(seed)
+        pick = rng.choice(len(truth), min(voxels, len(truth)), replace=False)
+        x, y = features[pick], truth[pick].astype(np.float32)
+        mean, std = x.mean(0), x.std(0) + 1e-6
+        with torch.random.fork_rng():
+            torch.manual_seed(seed)
+            net = torch.nn.Sequential(
+                torch.nn.Linear(x.shape[1], HIDDEN),
+                torch.nn.SiLU(),
+                torch.nn.Linear(HIDDEN, HIDDEN),
+                torch.nn.SiLU(),
+                torch.nn.Linear(HIDDEN, 1),
+            )
+            xt, yt = torch.from_numpy((x - mean) / std), torch.from_numpy(y)
+            opt = torch.optim.Adam(net.parameters(), lr=FIT_LR)
+            order = torch.Generator().manual_seed(seed)
+            for _ in range(FIT_EPOCHS):
+                for idx in torch.randperm(len(xt), generator=order).split(FIT_BATCH):
+                    logits = net(xt[idx]).squeeze(1)
+                    loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, yt[idx])
+                    opt.zero_grad()
+                    loss.backward()
+                    opt.step()
+        linears = [m for m in net if isinstance(m, torch.nn.Linear)]
+        return cls(
+            CONTEXT_FEATURES,
+            tuple(float(m) for m in mean),
+            tuple(float(s) for s in std),
+            tuple(m.weight.detach().numpy().astype(np.float32) for m in linears),
+            tuple(m.bias.detach().numpy().astype(np.float32) for m in linears),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "kind": "context",
+            "features": list(self.features),
+            "mean": [float(m) for m in self.mean],
+            "std": [float(s) for s in self.std],
+            "weights": [w.tolist() for w in self.weights],
+            "biases": [b.tolist() for b in self.biases],
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ContextCalibration:
+        try:
+            return cls(
+                tuple(data["features"]),
+                tuple(float(m) for m in data["mean"]),
+                tuple(float(s) for s in data["std"]),
+                tuple(np.asarray(w, np.float32) for w in data["weights"]),
+                tuple(np.asarray(b, np.float32) for b in data["biases"]),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"invalid context calibration: {exc}") from exc
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, ContextCalibration):
+            return NotImplemented
+        return self.to_dict() == other.to_dict()
+
+    __hash__ = None  # type: ignore[assignment]
