@@ -33,7 +33,18 @@ ROW_KEYS = (
 )
 
 
-def score_set(predictor, data, steps: int, threshold: float, seed: int, k: int = K) -> dict:
+def score_set(
+    predictor,
+    data,
+    steps: int,
+    threshold: float,
+    seed: int,
+    k: int = K,
+    calibrated: bool = False,
+) -> dict:
+    """Scores of one set at the choice; ``calibrated``: the threshold is on the probability
+    of the checkpoint's calibration, not on the raw vote."""
+    from scenesense_explore.mapping import UNKNOWN
     from scenesense_explore.predictor.config import VOXEL_SIZE_M
     from scenesense_explore.predictor.evaluation import predict_votes
     from scenesense_explore.predictor.scores import (
@@ -41,6 +52,8 @@ def score_set(predictor, data, steps: int, threshold: float, seed: int, k: int =
         band_errors_by_distance,
         best_trivial,
         calibration,
+        called_free,
+        reliability,
         trivial_scores,
     )
 
@@ -48,17 +61,22 @@ def score_set(predictor, data, steps: int, threshold: float, seed: int, k: int =
     votes = predict_votes(predictor, data, k=k, steps=steps, seed=seed)
     seconds = (time.perf_counter() - t0) / len(data.gt)
     trivial = trivial_scores(data.gt, data.local_map)
+    result = {"frames": len(data.gt), "k": k, "steps": steps, "threshold": threshold}
+    score = votes
+    if calibrated:
+        if predictor.calibration is None:
+            raise ValueError("a calibrated choice needs a checkpoint with a calibration")
+        score = predictor.probability(votes, data.local_map != UNKNOWN)
+        result["calibrated"] = type(predictor.calibration).__name__
+        result["reliability"] = reliability(score, data.gt, data.local_map)
+        result["called_free"] = called_free(score, data.gt, data.local_map, threshold)
+    pred = score >= threshold
     return {
-        "frames": len(data.gt),
-        "k": k,
-        "steps": steps,
-        "threshold": threshold,
+        **result,
         "seconds_per_frame": round(seconds, 4),
-        "model": all_scores(votes >= threshold, data.gt, data.local_map),
+        "model": all_scores(pred, data.gt, data.local_map),
         "calibration": calibration(votes, data.gt, data.local_map, k),
-        "band_by_distance": band_errors_by_distance(
-            votes >= threshold, data.gt, data.local_map, VOXEL_SIZE_M
-        ),
+        "band_by_distance": band_errors_by_distance(pred, data.gt, data.local_map, VOXEL_SIZE_M),
         "trivial": trivial,
         "best_trivial": best_trivial(trivial),
     }
@@ -103,10 +121,11 @@ def table(name: str, result: dict) -> list[str]:
     best = result["best_trivial"]
     cells = {"model": result["model"], best: result["trivial"][best]}
     cells["unknown_is_empty (running map)"] = result["trivial"]["unknown_is_empty"]
+    scored = "calibrated probability" if result.get("calibrated") else "vote"
     lines = [
         f"### {name} ({result['frames']} frames; model: {result['steps']} steps, "
         f"K = {result.get('k', K)}, "
-        f"vote >= {result['threshold']})",
+        f"{scored} >= {result['threshold']})",
         "",
         "| score | " + " | ".join(cells) + " |",
         "|---|" + "---|" * len(cells),
@@ -128,6 +147,21 @@ def table(name: str, result: dict) -> list[str]:
         + ".",
         "",
     ]
+    if "reliability" in result:
+        rel = result["reliability"]
+        free = result["called_free"]
+        lines += [
+            f"{result['calibrated']} in the band's unknown voxels: Brier {rel['brier']:.3f}, "
+            f"expected calibration error {rel['ece']:.3f}; called free (below "
+            f"{free['below']}): {free['share_called_free']:.1%} of them, "
+            f"{free['occupied_share']:.1%} of those truly occupied. Per tenth (mean "
+            "probability: share occupied): "
+            + ", ".join(
+                f"{r['mean_probability']:.2f}: {r['occupied_share']:.2f}" for r in rel["rows"]
+            )
+            + ".",
+            "",
+        ]
     if "band_by_distance" in result:
         lines += [*distance_table(result["band_by_distance"]), ""]
     return lines
@@ -181,6 +215,7 @@ def main() -> None:
         (args.out / "validation.json").write_text(json.dumps(record, indent=2))
     chosen = record["chosen"]
     k = chosen.get("k", K)
+    calibrated = bool(chosen.get("calibrated", False))
     if "grid" in record:
         steps = tuple(sorted({r["steps"] for r in record["grid"]}))
         thresholds = tuple(sorted({r["threshold"] for r in record["grid"]}))
@@ -191,15 +226,16 @@ def main() -> None:
         "# Predictor scores against trivial rules",
         "",
         f"Chosen on validation ({args.val}): K = {k} samples, {chosen['steps']} sampler steps, "
-        "vote >= "
+        f"{'calibrated probability' if calibrated else 'vote'} >= "
         f"{chosen['threshold']} ({searched}). Test and generalisation sets scored once with "
         "that choice.",
         "",
     ]
     sets = {"test": args.test, **{p.name: p for p in args.general}}
     for name, folder in sets.items():
+        data = load_eval_data(folder)
         result = score_set(
-            predictor, load_eval_data(folder), chosen["steps"], chosen["threshold"], args.seed, k
+            predictor, data, chosen["steps"], chosen["threshold"], args.seed, k, calibrated
         )
         result["data"] = str(folder)
         (args.out / f"{name}.json").write_text(json.dumps(result, indent=2))

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 from scipy import ndimage
+from scipy.special import expit
 
 CONTEXT_FEATURES = (
     "vote",
@@ -67,13 +68,14 @@ def context_features(vote: np.ndarray, observed: np.ndarray, voxel_size: float) 
     out[..., 1] = vote_mean((3, 3, 3))
     out[..., 2] = vote_mean((5, 5, 1))
     out[..., 3] = vote[..., BAND_LAYERS].mean(axis=3, keepdims=True)
-    for j, mask in enumerate((observed, occupied, observed & ~occupied)):
+    for j, mask in ((5, occupied), (6, observed & ~occupied)):
         for i in range(n):
             if mask[i].any():
                 distance = ndimage.distance_transform_edt(~mask[i]) * voxel_size
-                out[i, ..., 4 + j] = np.minimum(distance, DISTANCE_CLIP_M)
+                out[i, ..., j] = np.minimum(distance, DISTANCE_CLIP_M)
             else:
-                out[i, ..., 4 + j] = DISTANCE_CLIP_M
+                out[i, ..., j] = DISTANCE_CLIP_M
+    out[..., 4] = np.minimum(out[..., 5], out[..., 6])  # observed is occupied or free
     out[..., 7] = np.arange(nz, dtype=np.float32) / max(nz - 1, 1)
     ix, iy = np.arange(nx), np.arange(ny)
     edge = np.minimum.outer(np.minimum(ix, nx - 1 - ix), np.minimum(iy, ny - 1 - iy))
@@ -89,7 +91,7 @@ def context_features(vote: np.ndarray, observed: np.ndarray, voxel_size: float) 
 
 
 def _silu(x: np.ndarray) -> np.ndarray:
-    return x / (1.0 + np.exp(-x))
+    return x * expit(x)  # expit: a sigmoid that never overflows
 
 
 @dataclass(frozen=True)
@@ -132,7 +134,7 @@ class ContextCalibration:
             h = h @ w.T + b
             if i < len(self.weights) - 1:
                 h = _silu(h)
-        return (1.0 / (1.0 + np.exp(-h[:, 0]))).astype(np.float32)
+        return expit(h[:, 0]).astype(np.float32)
 
     def apply(self, vote: np.ndarray, observed: np.ndarray) -> np.ndarray:
         """The probability of a prediction's voxels, as ``VoteCalibration.apply``: the
