@@ -1,6 +1,6 @@
 """Latency of one full prediction (inpainting, 40x40x23): the shipped model (its own K samples
 and steps) vs the paper preset (K = 4), and the planner's in-loop call (4 windows x K in one
-batch).
+batch), and the calibration that turns that call's votes into the planner's probabilities.
 
 The shipped model is timed end to end through ``Predictor.predict``, for one window and for
 the four windows the planner predicts per call (the budget: at most 0.5 s on 2 threads), in
@@ -88,6 +88,24 @@ def time_denoiser(predictor: Predictor, denoiser, precision: str, repeats: int) 
     return float(np.median(times[2:]))
 
 
+def time_calibration(predictor: Predictor, repeats: int) -> float:
+    """Median seconds of reading ``WINDOWS`` windows' votes through the checkpoint's
+    calibration (``Predictor.probability``, what the planner's source does after each call);
+    0 without one."""
+    if predictor.calibration is None:
+        return 0.0
+    maps = np.stack([local_map(i) for i in range(WINDOWS)])
+    vote = predictor.predict(maps, seed=0).vote
+    observed = maps != -1
+    predictor.probability(vote, observed)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        predictor.probability(vote, observed)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
 def time_paper(timed_steps: int = 2) -> dict:
     """Paper preset: encoder seconds, seconds per guided step, and the 30-step total."""
     predictor = Predictor.from_config(preset("paper"), seed=0, device="cpu")
@@ -136,6 +154,7 @@ def main(repeats: int = 10) -> dict:
     windows_bf16_s = time_predict(lean, repeats, windows=WINDOWS, precision="bfloat16")
     cast_s = time_denoiser(lean, lean.denoiser("bfloat16"), "bfloat16", repeats)
     autocast_s = time_denoiser(lean, lean.model, "bfloat16", repeats)
+    calibration_s = time_calibration(lean, repeats)
     before = Predictor.from_config(preset("lean"), seed=0, device="cpu")
     before_windows_s = time_predict(before, repeats, windows=WINDOWS)
     # Also on one thread: when other processes share the two cores, torch's spinning worker
@@ -161,6 +180,9 @@ def main(repeats: int = 10) -> dict:
         "four_windows_loop_bfloat16_cast_s": round(cast_s, 3),
         "four_windows_loop_bfloat16_autocast_s": round(autocast_s, 3),
         "cast_speedup_over_autocast": round(autocast_s / cast_s, 2),
+        "four_windows_calibration_s": round(calibration_s, 3),
+        "calibration": type(lean.calibration).__name__ if lean.calibration else None,
+        "four_windows_calibrated_s": round(windows_s + calibration_s, 3),
         "default_precision": lean.config.precision,
         "budget_s": BUDGET_S,
         "within_budget": windows_s <= BUDGET_S,
@@ -180,7 +202,8 @@ def main(repeats: int = 10) -> dict:
         f"{lean.num_parameters / 1e6:.2f} M params): {default_s:.3f} s for K = "
         f"{lean.config.samples}, {one_thread_s:.3f} s on one thread; {WINDOWS} windows x K = "
         f"{lean.config.samples}: {windows_s:.3f} s (budget {BUDGET_S} s; lean at 6 steps, "
-        f"K = {K}: {before_windows_s:.3f} s)"
+        f"K = {K}: {before_windows_s:.3f} s); its calibration "
+        f"({result['calibration']}) adds {calibration_s:.3f} s"
     )
     print(f"lean + RGB-D conditioning (guidance {lean_cond.config.guidance}): {lean_cond_s:.3f} s")
     print(

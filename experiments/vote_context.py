@@ -24,7 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from predictor_paired import shard_houses
+from predictor_paired import frame_counts, paired_intervals, shard_houses
 from predictor_paired import validation_parser as base_parser
 
 GOAL_FALSE_FREE, GOAL_FALSE_OCCUPIED = 0.15, 0.10
@@ -148,6 +148,14 @@ def main() -> None:
         "distance tables": curve(by_distance[unknown], truth, band_u),
         "context MLP": curve(context[unknown], truth, band_u),
     }
+    summaries = {name: summary(rows) for name, rows in results.items()}
+    scores = {"vote": votes, "distance tables": by_distance, "context MLP": context}
+    at_best = {
+        name: frame_counts(
+            score, data.gt, data.local_map, summaries[name]["best_f1"]["threshold"] - 1e-6
+        )
+        for name, score in scores.items()
+    }
     record = {
         "val": str(args.val),
         "stride": args.stride,
@@ -155,13 +163,17 @@ def main() -> None:
         "houses": len(houses),
         "samples": k,
         "features": list(CONTEXT_FEATURES),
-        "summary": {name: summary(rows) for name, rows in results.items()},
+        "summary": summaries,
+        "differences_at_best_vs_vote": {
+            name: paired_intervals(at_best["vote"], at_best[name], house)
+            for name in ("distance tables", "context MLP")
+        },
         "curves": results,
     }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "context.json").write_text(json.dumps(record, indent=2))
     plot(results, args.out / "context.png")
-    print(json.dumps(record["summary"], indent=2))
+    print(json.dumps({k: record[k] for k in ("summary", "differences_at_best_vs_vote")}, indent=2))
 
 
 if __name__ == "__main__":

@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 from scipy import ndimage
-from scipy.special import expit
 
 CONTEXT_FEATURES = (
     "vote",
@@ -90,10 +89,6 @@ def context_features(vote: np.ndarray, observed: np.ndarray, voxel_size: float) 
     return out
 
 
-def _silu(x: np.ndarray) -> np.ndarray:
-    return x * expit(x)  # expit: a sigmoid that never overflows
-
-
 @dataclass(frozen=True)
 class ContextCalibration:
     """Occupancy probability of an unobserved voxel from its ``CONTEXT_FEATURES``: features
@@ -128,13 +123,18 @@ class ContextCalibration:
             raise ValueError("context calibration must end in one output")
 
     def probability(self, features: np.ndarray) -> np.ndarray:
-        """(M,) probabilities of (M, len(CONTEXT_FEATURES)) features."""
-        h = (features - np.asarray(self.mean, np.float32)) / np.asarray(self.std, np.float32)
-        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            h = h @ w.T + b
-            if i < len(self.weights) - 1:
-                h = _silu(h)
-        return expit(h[:, 0]).astype(np.float32)
+        """(M,) probabilities of (M, len(CONTEXT_FEATURES)) features (in torch, float32: its
+        SiLU is several times faster than numpy's on this CPU)."""
+        import torch
+
+        with torch.no_grad():
+            h = torch.from_numpy(np.ascontiguousarray(features, np.float32))
+            h = (h - torch.tensor(self.mean)) / torch.tensor(self.std)
+            for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+                h = torch.addmm(torch.from_numpy(b), h, torch.from_numpy(w).T)
+                if i < len(self.weights) - 1:
+                    h = torch.nn.functional.silu(h)
+            return torch.sigmoid(h[:, 0]).numpy()
 
     def apply(self, vote: np.ndarray, observed: np.ndarray) -> np.ndarray:
         """The probability of a prediction's voxels, as ``VoteCalibration.apply``: the
