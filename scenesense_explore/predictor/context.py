@@ -102,6 +102,9 @@ class ContextCalibration:
     biases: tuple[np.ndarray, ...]
 
     def __post_init__(self) -> None:
+        for name in ("weights", "biases"):  # float32 arrays, whatever was handed in
+            arrays = tuple(np.asarray(a, np.float32) for a in getattr(self, name))
+            object.__setattr__(self, name, arrays)
         if tuple(self.features) != CONTEXT_FEATURES:
             raise ValueError(
                 f"context calibration made for features {list(self.features)}, this code "
@@ -129,7 +132,8 @@ class ContextCalibration:
 
         with torch.no_grad():
             h = torch.from_numpy(np.ascontiguousarray(features, np.float32))
-            h = (h - torch.tensor(self.mean)) / torch.tensor(self.std)
+            mean = torch.tensor(self.mean, dtype=torch.float32)
+            h = (h - mean) / torch.tensor(self.std, dtype=torch.float32)
             for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
                 h = torch.addmm(torch.from_numpy(b), h, torch.from_numpy(w).T)
                 if i < len(self.weights) - 1:
