@@ -352,7 +352,14 @@ def cmd_predict_eval(args: argparse.Namespace) -> int:
     predictor = Predictor.load(args.checkpoint)
     data = args.data or Path("runs/data") / args.split
     result = evaluate_predictor(
-        predictor, data, k=args.k, steps=args.steps, seed=args.seed, max_samples=args.max_samples
+        predictor,
+        data,
+        k=args.k,
+        steps=args.steps,
+        seed=args.seed,
+        max_samples=args.max_samples,
+        threshold=args.threshold,
+        calibrated=args.calibrated,
     )
     result["split"] = args.split
     result["data"] = str(data)
@@ -682,6 +689,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=None, help="sampler steps (default: preset's)")
     p.add_argument("--max-samples", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threshold", type=float, default=0.5, help="occupied from this vote on")
+    p.add_argument(
+        "--calibrated",
+        action="store_true",
+        help="threshold the checkpoint's calibrated probability (what the planner reads), "
+        "not the raw vote",
+    )
     p.add_argument("--out", type=Path, default=Path("experiments/results/predictor"))
     p.set_defaults(func=cmd_predict_eval)
 

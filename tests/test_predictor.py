@@ -671,6 +671,24 @@ def test_evaluate_predictor_reports_model_and_running_map(tmp_path, tiny):
     json.dumps(report)
 
 
+def test_evaluate_predictor_can_threshold_the_calibrated_probability(tmp_path, tiny):
+    from scenesense_explore.predictor.calibration import VoteCalibration
+
+    _synthetic_shards(tmp_path / "data", n=4, with_points=False)
+    args = dict(k=2, steps=2, batch_size=4, progress=False)
+    with pytest.raises(ValueError, match="calibrate"):
+        evaluate_predictor(tiny, tmp_path / "data", calibrated=True, **args)
+    try:  # a calibration that calls every unknown voxel free
+        tiny.calibration = VoteCalibration((0.0, 1.0), (0.0, 0.0))
+        report = evaluate_predictor(tiny, tmp_path / "data", calibrated=True, **args)
+        raw = evaluate_predictor(tiny, tmp_path / "data", **args)
+    finally:
+        tiny.calibration = None
+    assert report["settings"]["calibrated"] is True
+    assert report["model"]["recall_unobserved"] == 0.0
+    assert raw["model"]["recall_unobserved"] > 0.0
+
+
 def test_ablation_covers_the_papers_three_ablations(tmp_path, tiny, tiny_cond):
     _synthetic_shards(tmp_path / "data", n=4)
     table = run_ablation(

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from scenesense_explore.mapping import UNKNOWN
 from scenesense_explore.predictor.data import read_shard, shard_paths
 from scenesense_explore.predictor.metrics_eval import (
     fid_kid,
@@ -68,14 +69,16 @@ def evaluate_predictor(
     data: str | Path | EvalData,
     *,
     threshold: float = 0.5,
+    calibrated: bool = False,
     max_samples: int | None = None,
     with_fid: bool = True,
     progress: bool = True,
     **sampling: Any,
 ) -> dict[str, Any]:
-    """Score the model's voted prediction (vote >= ``threshold``), the running map and the
-    trivial rules; ``sampling`` are ``predict_votes``' keywords (k, steps, sampler, guidance,
-    use_rgbd, inpaint, seed, batch_size).
+    """Score the model's voted prediction (vote >= ``threshold``, or with ``calibrated`` the
+    probability of the checkpoint's calibration >= ``threshold``, as the planner reads it), the
+    running map and the trivial rules; ``sampling`` are ``predict_votes``' keywords (k, steps,
+    sampler, guidance, use_rgbd, inpaint, seed, batch_size).
 
     The running map's prediction is its observed-occupied voxels. Returns a JSON-ready dict with
     ``model`` and ``running_map`` score blocks (f1, iou, precision, recall, their ``_unobserved``
@@ -86,6 +89,8 @@ def evaluate_predictor(
     sampler, steps, guidance = predictor.sampling_settings(
         sampling.pop("sampler", None), sampling.pop("steps", None), sampling.pop("guidance", None)
     )
+    if calibrated and predictor.calibration is None:
+        raise ValueError("calibrated scores need a checkpoint with a calibration (`calibrate`)")
     if sampling.get("k") is None:
         sampling["k"] = predictor.config.samples
     k, seed = sampling["k"], sampling.setdefault("seed", 0)
@@ -105,7 +110,8 @@ def evaluate_predictor(
     )
     n = len(data.gt)
     seconds = (time.perf_counter() - t0) / n
-    predicted = votes >= threshold
+    score = predictor.probability(votes, data.local_map != UNKNOWN) if calibrated else votes
+    predicted = score >= threshold
     clouds = data.points if use_clouds else None
     running = data.local_map == 1
     model_scores, model_series = _summary(predicted, data, with_fid)
@@ -121,6 +127,7 @@ def evaluate_predictor(
             "rgbd": clouds is not None,
             "inpaint": inpaint,
             "threshold": threshold,
+            "calibrated": calibrated,
             "seed": seed,
             "preset": predictor.config.name,
         },
