@@ -20,6 +20,10 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
+from scenesense_explore.mapping import UNKNOWN
+from scenesense_explore.predictor.config import VOXEL_SIZE_M
+from scenesense_explore.predictor.scores import BAND_LAYERS
+
 CONTEXT_FEATURES = (
     "vote",
     "vote_mean_3x3x3",
@@ -49,8 +53,6 @@ FIT_LR = 3e-3
 def context_features(vote: np.ndarray, observed: np.ndarray, voxel_size: float) -> np.ndarray:
     """(N, 40, 40, 23, len(CONTEXT_FEATURES)) float32 features of every voxel of (N, 40, 40,
     23) votes and observed masks."""
-    from scenesense_explore.predictor.scores import BAND_LAYERS
-
     vote = np.asarray(vote, np.float32)
     observed = np.asarray(observed, bool)
     n, nx, ny, nz = vote.shape
@@ -144,8 +146,6 @@ class ContextCalibration:
         """The probability of a prediction's voxels, as ``VoteCalibration.apply``: the
         unobserved ones from their context, the ``observed`` ones keeping their 0 or 1;
         ``vote`` and ``observed`` are (40, 40, 23) windows or batches of them."""
-        from scenesense_explore.predictor.config import VOXEL_SIZE_M
-
         vote, observed = np.asarray(vote, np.float32), np.asarray(observed, bool)
         if vote.shape != observed.shape or vote.ndim not in (3, 4):
             raise ValueError(
@@ -173,9 +173,6 @@ class ContextCalibration:
         ``voxels`` of them drawn at random), seeded; torch's global random state is left
         as it was."""
         import torch
-
-        from scenesense_explore.mapping import UNKNOWN
-        from scenesense_explore.predictor.config import VOXEL_SIZE_M
 
         unknown = np.asarray(local_map) == UNKNOWN
         if not unknown.any():
