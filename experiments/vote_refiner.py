@@ -1,0 +1,161 @@
+"""A learned 3-D refiner of the vote against the context MLP, on the validation split only:
+a small dilated 3-D convolution net reads each window's vote, observed-occupied and
+observed-free masks (and the context MLP's distance features) and outputs a probability per
+voxel, fitted with the logistic loss on the unknown voxels of half of the houses and scored
+on the other half, both ways, on the same cached votes and folds as ``vote_context.py``, so
+the two are paired. Not shipped: it answers whether learned features beat the hand-made ones.
+
+    python experiments/vote_refiner.py --val runs/data/val --stride 2 \\
+        --checkpoint runs/ft_models/ft17_train_400 --cache runs/vote_context/ft400_votes.npz \\
+        --out experiments/results/predictor_v4/refiner
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from predictor_paired import frame_counts, paired_intervals, shard_houses
+from predictor_paired import validation_parser as base_parser
+from vote_context import curve, load_votes, summary
+
+CHANNELS = 16
+DILATIONS = (1, 2, 4, 1)
+EPOCHS = 12
+BATCH = 8
+LR = 2e-3
+
+
+def inputs(votes: np.ndarray, observed: np.ndarray) -> np.ndarray:
+    """(N, 6, 40, 40, 23): vote, observed occupied, observed free, and the distances to
+    observed, observed-occupied and observed-free space of the context features."""
+    from scenesense_explore.predictor.config import VOXEL_SIZE_M
+    from scenesense_explore.predictor.context import CONTEXT_FEATURES, context_features
+
+    features = context_features(votes, observed, VOXEL_SIZE_M)
+    names = ("distance_observed_m", "distance_observed_occupied_m", "distance_observed_free_m")
+    occupied = observed & (votes >= 0.5)
+    channels = [votes, occupied, observed & ~occupied]
+    channels += [features[..., CONTEXT_FEATURES.index(n)] for n in names]
+    return np.stack(channels, axis=1).astype(np.float32)
+
+
+def build_net(in_channels: int):
+    import torch
+
+    layers, width = [], in_channels
+    for d in DILATIONS:
+        layers += [torch.nn.Conv3d(width, CHANNELS, 3, padding=d, dilation=d), torch.nn.SiLU()]
+        width = CHANNELS
+    layers.append(torch.nn.Conv3d(width, 1, 1))
+    return torch.nn.Sequential(*layers)
+
+
+def fit_and_predict(x_fit, y_fit, mask_fit, x_held, seed: int) -> np.ndarray:
+    """Train on (x_fit, y_fit) with the loss on ``mask_fit`` voxels; probabilities of x_held."""
+    import torch
+
+    with torch.random.fork_rng():
+        torch.manual_seed(seed)
+        net = build_net(x_fit.shape[1])
+        opt = torch.optim.Adam(net.parameters(), lr=LR)
+        x, y, m = (torch.from_numpy(a) for a in (x_fit, y_fit.astype(np.float32), mask_fit))
+        order = torch.Generator().manual_seed(seed)
+        steps = EPOCHS * ((len(x) + BATCH - 1) // BATCH)
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
+        for _ in range(EPOCHS):
+            for idx in torch.randperm(len(x), generator=order).split(BATCH):
+                logits = net(x[idx])[:, 0]
+                loss = torch.nn.functional.binary_cross_entropy_with_logits(
+                    logits[m[idx]], y[idx][m[idx]]
+                )
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+                sched.step()
+        with torch.no_grad():
+            held = torch.from_numpy(x_held)
+            return np.concatenate(
+                [
+                    torch.sigmoid(net(held[i : i + 16])[:, 0]).numpy()
+                    for i in range(0, len(held), 16)
+                ]
+            )
+
+
+def main() -> None:
+    from scenesense_explore.mapping import UNKNOWN
+    from scenesense_explore.predictor import ContextCalibration, Predictor, load_eval_data
+    from scenesense_explore.predictor.evaluation import EvalData
+    from scenesense_explore.predictor.scores import BAND_LAYERS
+
+    parser = base_parser(__doc__.splitlines()[0])
+    parser.add_argument("--stride", type=int, default=2, help="score every n-th frame")
+    parser.add_argument("--cache", type=Path, default=None, help="npz of the votes")
+    args = parser.parse_args()
+    full = load_eval_data(args.val)
+    data = EvalData(full.local_map[:: args.stride], full.gt[:: args.stride], None)
+    house = shard_houses(args.val)[:: args.stride]
+    Predictor.load(args.checkpoint)  # a bad checkpoint fails before the votes are made
+    votes = load_votes(args, data)
+    unknown = data.local_map == UNKNOWN
+    band = np.zeros_like(unknown)
+    band[..., BAND_LAYERS] = True
+    x = inputs(votes, ~unknown)
+    houses = np.unique(house)
+    context = np.empty(votes.shape, np.float32)
+    refined = np.empty(votes.shape, np.float32)
+    seconds = 0.0
+    for i, held in enumerate([houses[0::2], houses[1::2]]):
+        test = np.isin(house, held)
+        fit = (votes[~test], data.gt[~test], data.local_map[~test])
+        context[test] = ContextCalibration.fit(*fit, seed=args.seed + i).apply(
+            votes[test], ~unknown[test]
+        )
+        t0 = time.perf_counter()
+        refined[test] = fit_and_predict(
+            x[~test], data.gt[~test], unknown[~test], x[test], seed=args.seed + i
+        )
+        seconds += time.perf_counter() - t0
+    refined = np.where(unknown, refined, votes)
+    truth, band_u = data.gt[unknown], band[unknown]
+    results = {
+        "vote": curve(votes[unknown], truth, band_u),
+        "context MLP": curve(context[unknown], truth, band_u),
+        "3-D refiner": curve(refined[unknown], truth, band_u),
+    }
+    summaries = {name: summary(rows) for name, rows in results.items()}
+    scores = {"vote": votes, "context MLP": context, "3-D refiner": refined}
+    at_best = {
+        name: frame_counts(
+            score, data.gt, data.local_map, summaries[name]["best_f1"]["threshold"] - 1e-6
+        )
+        for name, score in scores.items()
+    }
+    record = {
+        "val": str(args.val),
+        "stride": args.stride,
+        "frames": len(house),
+        "refiner": {"channels": CHANNELS, "dilations": DILATIONS, "epochs": EPOCHS, "lr": LR},
+        "refiner_fit_s": round(seconds, 1),
+        "summary": summaries,
+        "refiner_minus_context_at_best": paired_intervals(
+            at_best["context MLP"], at_best["3-D refiner"], house
+        ),
+        "curves": results,
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "refiner.json").write_text(json.dumps(record, indent=2))
+    print(
+        json.dumps({k: record[k] for k in ("summary", "refiner_minus_context_at_best")}, indent=2)
+    )
+
+
+if __name__ == "__main__":
+    main()
