@@ -67,6 +67,21 @@ def summary(rows: list[dict]) -> dict:
     }
 
 
+def score_all(scores: dict, data, unknown: np.ndarray, band: np.ndarray) -> tuple:
+    """Every named probability field's curve over the unknown voxels, its ``summary`` and its
+    per-frame counts at its best-F1 threshold (for ``paired_intervals``)."""
+    truth, band_u = data.gt[unknown], band[unknown]
+    results = {name: curve(score[unknown], truth, band_u) for name, score in scores.items()}
+    summaries = {name: summary(rows) for name, rows in results.items()}
+    at_best = {
+        name: frame_counts(
+            score, data.gt, data.local_map, summaries[name]["best_f1"]["threshold"] - 1e-6
+        )
+        for name, score in scores.items()
+    }
+    return results, summaries, at_best
+
+
 def plot(results: dict, path: Path) -> None:
     import matplotlib
 
@@ -142,20 +157,8 @@ def main() -> None:
         held_out = (votes[test_frames], ~unknown[test_frames])
         context[test_frames] = ContextCalibration.fit(*fit, seed=args.seed + i).apply(*held_out)
         by_distance[test_frames] = DistanceCalibration.fit(*fit, k).apply(*held_out)
-    truth, band_u = data.gt[unknown], band[unknown]
-    results = {
-        "vote": curve(votes[unknown], truth, band_u),
-        "distance tables": curve(by_distance[unknown], truth, band_u),
-        "context MLP": curve(context[unknown], truth, band_u),
-    }
-    summaries = {name: summary(rows) for name, rows in results.items()}
     scores = {"vote": votes, "distance tables": by_distance, "context MLP": context}
-    at_best = {
-        name: frame_counts(
-            score, data.gt, data.local_map, summaries[name]["best_f1"]["threshold"] - 1e-6
-        )
-        for name, score in scores.items()
-    }
+    results, summaries, at_best = score_all(scores, data, unknown, band)
     record = {
         "val": str(args.val),
         "stride": args.stride,

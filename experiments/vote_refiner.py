@@ -21,9 +21,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from predictor_paired import frame_counts, paired_intervals, shard_houses
+from predictor_paired import paired_intervals, shard_houses
 from predictor_paired import validation_parser as base_parser
-from vote_context import curve, load_votes, summary
+from vote_context import load_votes, score_all
 
 CHANNELS = 16
 DILATIONS = (1, 2, 4, 1)
@@ -124,20 +124,8 @@ def main() -> None:
         )
         seconds += time.perf_counter() - t0
     refined = np.where(unknown, refined, votes)
-    truth, band_u = data.gt[unknown], band[unknown]
-    results = {
-        "vote": curve(votes[unknown], truth, band_u),
-        "context MLP": curve(context[unknown], truth, band_u),
-        "3-D refiner": curve(refined[unknown], truth, band_u),
-    }
-    summaries = {name: summary(rows) for name, rows in results.items()}
     scores = {"vote": votes, "context MLP": context, "3-D refiner": refined}
-    at_best = {
-        name: frame_counts(
-            score, data.gt, data.local_map, summaries[name]["best_f1"]["threshold"] - 1e-6
-        )
-        for name, score in scores.items()
-    }
+    results, summaries, at_best = score_all(scores, data, unknown, band)
     record = {
         "val": str(args.val),
         "stride": args.stride,
