@@ -17,7 +17,8 @@ import csv
 import json
 from pathlib import Path
 
-from predictor_scores import K  # this script's folder
+from predictor_paired import GOAL_FALSE_FREE, GOAL_FALSE_OCCUPIED  # this script's folder
+from predictor_scores import K
 
 COLUMNS = (
     ("f1_unobserved", "F1, unobserved"),
@@ -25,7 +26,11 @@ COLUMNS = (
     ("band.false_occupied", "band false-occupied"),
     ("vote0_occupied", "band: occupied share at vote 0"),
 )
-GOALS = {"f1_unobserved": 0.75, "band.false_free": 0.15, "band.false_occupied": 0.10}  # issue 15
+GOALS = {  # issue 15
+    "f1_unobserved": 0.75,
+    "band.false_free": GOAL_FALSE_FREE,
+    "band.false_occupied": GOAL_FALSE_OCCUPIED,
+}
 
 
 def score(path: Path, data, steps: int, threshold: float, seed: int) -> dict:

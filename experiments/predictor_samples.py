@@ -25,7 +25,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from predictor_paired import against_first, level_counts, score_levels, shard_houses
+from predictor_paired import (
+    GOAL_FALSE_FREE,
+    GOAL_FALSE_OCCUPIED,
+    against_first,
+    level_counts,
+    score_levels,
+    shard_houses,
+)
 from predictor_paired import validation_parser as base_parser
 
 WINDOWS = 4  # the speed budget's windows per call
@@ -123,7 +130,14 @@ def plot(result: dict, path: Path) -> None:
         xlabel=f"one call, {WINDOWS} windows x K (s)",
         ylabel="F1, unobserved (filled: best vote level; open: 0.5)",
     )
-    right.axvspan(0, 0.10, ymax=0.15 / 0.6, color="tab:green", alpha=0.15, label="issue's goal")
+    right.axvspan(
+        0,
+        GOAL_FALSE_OCCUPIED,
+        ymax=GOAL_FALSE_FREE / 0.6,
+        color="tab:green",
+        alpha=0.15,
+        label="issue's goal",
+    )
     right.set(
         xlabel="band false-occupied",
         ylabel="band false-free",

@@ -57,6 +57,8 @@ def score_set(
         trivial_scores,
     )
 
+    if calibrated:  # before the prediction, not after it
+        predictor.require_calibration()
     t0 = time.perf_counter()
     votes = predict_votes(predictor, data, k=k, steps=steps, seed=seed)
     seconds = (time.perf_counter() - t0) / len(data.gt)
@@ -64,9 +66,7 @@ def score_set(
     result = {"frames": len(data.gt), "k": k, "steps": steps, "threshold": threshold}
     score = votes
     if calibrated:
-        if predictor.calibration is None:
-            raise ValueError("a calibrated choice needs a checkpoint with a calibration")
-        score = predictor.probability(votes, data.local_map != UNKNOWN)
+        score = predictor.calibrated_probability(votes, data.local_map != UNKNOWN)
         result["calibrated"] = type(predictor.calibration).__name__
         result["reliability"] = reliability(score, data.gt, data.local_map)
         result["called_free"] = called_free(score, data.gt, data.local_map, threshold)

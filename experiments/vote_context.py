@@ -24,10 +24,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from predictor_paired import frame_counts, paired_intervals, shard_houses
+from predictor_paired import (
+    GOAL_FALSE_FREE,
+    GOAL_FALSE_OCCUPIED,
+    frame_counts,
+    paired_intervals,
+    shard_houses,
+)
 from predictor_paired import validation_parser as base_parser
 
-GOAL_FALSE_FREE, GOAL_FALSE_OCCUPIED = 0.15, 0.10
 THRESHOLDS = np.round(np.arange(0.02, 0.99, 0.02), 2)
 
 
@@ -110,12 +115,27 @@ def plot(results: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def cross_fit_parser(description: str):
+    """The options of a cross-fitted comparison on validation votes."""
+    parser = base_parser(description)
+    parser.add_argument("--stride", type=int, default=2, help="score every n-th frame")
+    parser.add_argument("--cache", type=Path, default=None, help="npz of the votes")
+    return parser
+
+
 def load_votes(args, data) -> np.ndarray:
+    """The checkpoint's votes on ``data``, from ``--cache`` when it holds them."""
     from scenesense_explore.predictor import Predictor
     from scenesense_explore.predictor.evaluation import predict_votes
 
     if args.cache and args.cache.is_file():
-        return np.load(args.cache)["votes"]
+        votes = np.load(args.cache)["votes"]
+        if votes.shape != data.gt.shape:
+            raise SystemExit(
+                f"{args.cache} holds votes of shape {votes.shape}, the frames are "
+                f"{data.gt.shape}: another --stride or split made it"
+            )
+        return votes
     votes = predict_votes(Predictor.load(args.checkpoint), data, seed=args.seed)
     if args.cache:
         args.cache.parent.mkdir(parents=True, exist_ok=True)
@@ -123,47 +143,47 @@ def load_votes(args, data) -> np.ndarray:
     return votes
 
 
-def main() -> None:
+def validation_votes(args) -> tuple:
+    """Every ``--stride``-th validation frame, its house, the votes, the unknown mask and the
+    band mask; the held-out frames of each of two folds of alternate houses."""
     from scenesense_explore.mapping import UNKNOWN
-    from scenesense_explore.predictor import (
-        ContextCalibration,
-        DistanceCalibration,
-        Predictor,
-        load_eval_data,
-    )
-    from scenesense_explore.predictor.context import CONTEXT_FEATURES
+    from scenesense_explore.predictor import load_eval_data
     from scenesense_explore.predictor.evaluation import EvalData
     from scenesense_explore.predictor.scores import BAND_LAYERS
 
-    parser = base_parser(__doc__.splitlines()[0])
-    parser.add_argument("--stride", type=int, default=2, help="score every n-th frame")
-    parser.add_argument("--cache", type=Path, default=None, help="npz of the votes")
-    args = parser.parse_args()
     full = load_eval_data(args.val)
     data = EvalData(full.local_map[:: args.stride], full.gt[:: args.stride], None)
     house = shard_houses(args.val)[:: args.stride]
-    k = Predictor.load(args.checkpoint).config.samples
     votes = load_votes(args, data)
     unknown = data.local_map == UNKNOWN
     band = np.zeros_like(unknown)
     band[..., BAND_LAYERS] = True
     houses = np.unique(house)
-    folds = [houses[0::2], houses[1::2]]
+    held_out = [np.isin(house, houses[0::2]), np.isin(house, houses[1::2])]
+    return data, house, votes, unknown, band, held_out
+
+
+def main() -> None:
+    from scenesense_explore.predictor import ContextCalibration, DistanceCalibration, Predictor
+    from scenesense_explore.predictor.context import CONTEXT_FEATURES
+
+    args = cross_fit_parser(__doc__.splitlines()[0]).parse_args()
+    k = Predictor.load(args.checkpoint).config.samples
+    data, house, votes, unknown, band, held_out = validation_votes(args)
     context = np.empty(votes.shape, np.float32)
     by_distance = np.empty(votes.shape, np.float32)
-    for i, held in enumerate(folds):
-        test_frames = np.isin(house, held)
+    for i, test_frames in enumerate(held_out):
         fit = (votes[~test_frames], data.gt[~test_frames], data.local_map[~test_frames])
-        held_out = (votes[test_frames], ~unknown[test_frames])
-        context[test_frames] = ContextCalibration.fit(*fit, seed=args.seed + i).apply(*held_out)
-        by_distance[test_frames] = DistanceCalibration.fit(*fit, k).apply(*held_out)
+        held = (votes[test_frames], ~unknown[test_frames])
+        context[test_frames] = ContextCalibration.fit(*fit, seed=args.seed + i).apply(*held)
+        by_distance[test_frames] = DistanceCalibration.fit(*fit, k).apply(*held)
     scores = {"vote": votes, "distance tables": by_distance, "context MLP": context}
     results, summaries, at_best = score_all(scores, data, unknown, band)
     record = {
         "val": str(args.val),
         "stride": args.stride,
         "frames": len(house),
-        "houses": len(houses),
+        "houses": len(np.unique(house)),
         "samples": k,
         "features": list(CONTEXT_FEATURES),
         "summary": summaries,

@@ -21,9 +21,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from predictor_paired import paired_intervals, shard_houses
-from predictor_paired import validation_parser as base_parser
-from vote_context import load_votes, score_all
+from predictor_paired import paired_intervals
+from vote_context import cross_fit_parser, score_all, validation_votes
 
 CHANNELS = 16
 DILATIONS = (1, 2, 4, 1)
@@ -90,30 +89,16 @@ def fit_and_predict(x_fit, y_fit, mask_fit, x_held, seed: int) -> np.ndarray:
 
 
 def main() -> None:
-    from scenesense_explore.mapping import UNKNOWN
-    from scenesense_explore.predictor import ContextCalibration, Predictor, load_eval_data
-    from scenesense_explore.predictor.evaluation import EvalData
-    from scenesense_explore.predictor.scores import BAND_LAYERS
+    from scenesense_explore.predictor import ContextCalibration, Predictor
 
-    parser = base_parser(__doc__.splitlines()[0])
-    parser.add_argument("--stride", type=int, default=2, help="score every n-th frame")
-    parser.add_argument("--cache", type=Path, default=None, help="npz of the votes")
-    args = parser.parse_args()
-    full = load_eval_data(args.val)
-    data = EvalData(full.local_map[:: args.stride], full.gt[:: args.stride], None)
-    house = shard_houses(args.val)[:: args.stride]
+    args = cross_fit_parser(__doc__.splitlines()[0]).parse_args()
     Predictor.load(args.checkpoint)  # a bad checkpoint fails before the votes are made
-    votes = load_votes(args, data)
-    unknown = data.local_map == UNKNOWN
-    band = np.zeros_like(unknown)
-    band[..., BAND_LAYERS] = True
+    data, house, votes, unknown, band, held_out = validation_votes(args)
     x = inputs(votes, ~unknown)
-    houses = np.unique(house)
     context = np.empty(votes.shape, np.float32)
     refined = np.empty(votes.shape, np.float32)
     seconds = 0.0
-    for i, held in enumerate([houses[0::2], houses[1::2]]):
-        test = np.isin(house, held)
+    for i, test in enumerate(held_out):
         fit = (votes[~test], data.gt[~test], data.local_map[~test])
         context[test] = ContextCalibration.fit(*fit, seed=args.seed + i).apply(
             votes[test], ~unknown[test]

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from scenesense_explore.predictor.context import ContextCalibration
+from scenesense_explore.predictor.context import ContextCalibration, as_windows
 
 METADATA_KEY = "vote_calibration"  # where a checkpoint's config.json keeps its table
 PRIOR_VOXELS = 200  # a distance bin's level is pulled towards the pooled table by this many voxels
@@ -117,11 +117,7 @@ class DistanceCalibration:
         from scenesense_explore.predictor.scores import bin_distances, distance_to_mask
 
         vote, observed = np.asarray(vote, np.float32), np.asarray(observed, bool)
-        if vote.shape != observed.shape or vote.ndim not in (3, 4):
-            raise ValueError(
-                f"vote and observed must be matching windows, got {vote.shape}, {observed.shape}"
-            )
-        windows = observed if observed.ndim == 4 else observed[None]
+        _, windows = as_windows(vote, observed)
         bins = bin_distances(distance_to_mask(windows, VOXEL_SIZE_M), self.edges_m)
         bins = bins.reshape(vote.shape)
         out = vote.copy()

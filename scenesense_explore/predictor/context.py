@@ -22,7 +22,7 @@ from scipy import ndimage
 
 from scenesense_explore.mapping import UNKNOWN
 from scenesense_explore.predictor.config import VOXEL_SIZE_M
-from scenesense_explore.predictor.scores import BAND_LAYERS
+from scenesense_explore.predictor.scores import BAND_LAYERS, distance_to_mask
 
 CONTEXT_FEATURES = (
     "vote",
@@ -48,6 +48,18 @@ FIT_VOXELS = 1_500_000  # unobserved voxels sampled for the fit
 FIT_EPOCHS = 4
 FIT_BATCH = 8192
 FIT_LR = 3e-3
+FEATURE_CHUNK = 64  # windows whose features are made at once while fitting (memory)
+
+
+def as_windows(vote: np.ndarray, observed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A vote and its observed mask as (N, 40, 40, 23) float32 / bool batches, a single
+    (40, 40, 23) window becoming a batch of one; mismatched shapes are refused."""
+    vote, observed = np.asarray(vote, np.float32), np.asarray(observed, bool)
+    if vote.shape != observed.shape or vote.ndim not in (3, 4):
+        raise ValueError(
+            f"vote and observed must be matching windows, got {vote.shape}, {observed.shape}"
+        )
+    return (vote, observed) if vote.ndim == 4 else (vote[None], observed[None])
 
 
 def context_features(vote: np.ndarray, observed: np.ndarray, voxel_size: float) -> np.ndarray:
@@ -55,7 +67,7 @@ def context_features(vote: np.ndarray, observed: np.ndarray, voxel_size: float) 
     23) votes and observed masks."""
     vote = np.asarray(vote, np.float32)
     observed = np.asarray(observed, bool)
-    n, nx, ny, nz = vote.shape
+    _, nx, ny, nz = vote.shape
     occupied = observed & (vote >= 0.5)
     out = np.empty((*vote.shape, len(CONTEXT_FEATURES)), np.float32)
 
@@ -70,12 +82,7 @@ def context_features(vote: np.ndarray, observed: np.ndarray, voxel_size: float) 
     out[..., 2] = vote_mean((5, 5, 1))
     out[..., 3] = vote[..., BAND_LAYERS].mean(axis=3, keepdims=True)
     for j, mask in ((5, occupied), (6, observed & ~occupied)):
-        for i in range(n):
-            if mask[i].any():
-                distance = ndimage.distance_transform_edt(~mask[i]) * voxel_size
-                out[i, ..., j] = np.minimum(distance, DISTANCE_CLIP_M)
-            else:
-                out[i, ..., j] = DISTANCE_CLIP_M
+        out[..., j] = np.minimum(distance_to_mask(mask, voxel_size), DISTANCE_CLIP_M)
     out[..., 4] = np.minimum(out[..., 5], out[..., 6])  # observed is occupied or free
     out[..., 7] = np.arange(nz, dtype=np.float32) / max(nz - 1, 1)
     ix, iy = np.arange(nx), np.arange(ny)
@@ -146,19 +153,14 @@ class ContextCalibration:
         """The probability of a prediction's voxels, as ``VoteCalibration.apply``: the
         unobserved ones from their context, the ``observed`` ones keeping their 0 or 1;
         ``vote`` and ``observed`` are (40, 40, 23) windows or batches of them."""
-        vote, observed = np.asarray(vote, np.float32), np.asarray(observed, bool)
-        if vote.shape != observed.shape or vote.ndim not in (3, 4):
-            raise ValueError(
-                f"vote and observed must be matching windows, got {vote.shape}, {observed.shape}"
-            )
-        batch_vote = vote if vote.ndim == 4 else vote[None]
-        batch_observed = observed if observed.ndim == 4 else observed[None]
+        shape = np.shape(vote)
+        batch_vote, batch_observed = as_windows(vote, observed)
         out = batch_vote.copy()
         unknown = ~batch_observed
         if unknown.any():
             features = context_features(batch_vote, batch_observed, VOXEL_SIZE_M)
             out[unknown] = self.probability(features[unknown])
-        return out.reshape(vote.shape)
+        return out.reshape(shape)
 
     @classmethod
     def fit(
@@ -177,7 +179,15 @@ class ContextCalibration:
         unknown = np.asarray(local_map) == UNKNOWN
         if not unknown.any():
             raise ValueError("no unobserved voxels to fit a context calibration on")
-        features = context_features(vote, ~unknown, VOXEL_SIZE_M)[unknown]
+        vote = np.asarray(vote, np.float32)
+        features = np.concatenate(  # in chunks: all frames' features at once take gigabytes
+            [
+                context_features(
+                    vote[i : i + FEATURE_CHUNK], ~unknown[i : i + FEATURE_CHUNK], VOXEL_SIZE_M
+                )[unknown[i : i + FEATURE_CHUNK]]
+                for i in range(0, len(vote), FEATURE_CHUNK)
+            ]
+        )
         truth = np.asarray(gt, bool)[unknown]
         rng = np.random.default_rng(seed)
         pick = rng.choice(len(truth), min(voxels, len(truth)), replace=False)

@@ -89,8 +89,8 @@ def evaluate_predictor(
     sampler, steps, guidance = predictor.sampling_settings(
         sampling.pop("sampler", None), sampling.pop("steps", None), sampling.pop("guidance", None)
     )
-    if calibrated and predictor.calibration is None:
-        raise ValueError("calibrated scores need a checkpoint with a calibration (`calibrate`)")
+    if calibrated:  # before the prediction, not after it
+        predictor.require_calibration()
     if sampling.get("k") is None:
         sampling["k"] = predictor.config.samples
     k, seed = sampling["k"], sampling.setdefault("seed", 0)
@@ -110,7 +110,8 @@ def evaluate_predictor(
     )
     n = len(data.gt)
     seconds = (time.perf_counter() - t0) / n
-    score = predictor.probability(votes, data.local_map != UNKNOWN) if calibrated else votes
+    observed = data.local_map != UNKNOWN
+    score = predictor.calibrated_probability(votes, observed) if calibrated else votes
     predicted = score >= threshold
     clouds = data.points if use_clouds else None
     running = data.local_map == 1

@@ -185,6 +185,17 @@ class Predictor:
             return vote
         return self.calibration.apply(vote, observed)
 
+    def require_calibration(self) -> None:
+        """Refuse a model without a calibration where scores are meant to be on the planner's
+        probabilities (a raw vote would silently pass for one)."""
+        if self.calibration is None:
+            raise ValueError("calibrated scores need a checkpoint with a calibration (`calibrate`)")
+
+    def calibrated_probability(self, vote: np.ndarray, observed: np.ndarray) -> np.ndarray:
+        """:meth:`probability` after :meth:`require_calibration`."""
+        self.require_calibration()
+        return self.calibration.apply(vote, observed)
+
     def denoiser(self, precision: str | None = None) -> OccupancyDenoiser:
         """The denoiser in a number format (default: the config's). bfloat16 is a copy whose
         weights are cast once, which skips autocast's cast of every weight at every step
