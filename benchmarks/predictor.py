@@ -3,7 +3,8 @@ and steps) vs the paper preset (K = 4), and the planner's in-loop call (4 window
 batch), and the calibration that turns that call's votes into the planner's probabilities.
 
 The shipped model is timed end to end through ``Predictor.predict``, for one window and for
-the four windows the planner predicts per call (the budget: at most 0.5 s on 2 threads), in
+the four windows the planner predicts per call (with its calibration, in alternation with the
+anchor) (the budget: at most 0.5 s on 2 threads), in
 its own number format and in both float32 and bfloat16 (a copy with bfloat16 weights,
 against autocast over the float32 weights as before, through the sampling loop alone); the
 unconditional ``lean`` preset at 6 steps (the model shipped before ``lean-map``) is timed the
@@ -88,22 +89,30 @@ def time_denoiser(predictor: Predictor, denoiser, precision: str, repeats: int) 
     return float(np.median(times[2:]))
 
 
-def time_calibration(predictor: Predictor, repeats: int) -> float:
-    """Median seconds of reading ``WINDOWS`` windows' votes through the checkpoint's
-    calibration (``Predictor.probability``, what the planner's source does after each call);
-    0 without one."""
-    if predictor.calibration is None:
-        return 0.0
+def time_in_loop_call(shipped: Predictor, anchor: Predictor, repeats: int) -> dict[str, float]:
+    """Median seconds of the planner's in-loop call, ``WINDOWS`` maps in one batch: the shipped
+    model's prediction (its own K samples), the calibration that turns its votes into the
+    planner's probabilities (``Predictor.probability``; 0 without one) and the two together,
+    against the anchor's prediction, measured in alternation (after two warm-up rounds) so
+    that the machine's drifts fall on both alike."""
     maps = np.stack([local_map(i) for i in range(WINDOWS)])
-    vote = predictor.predict(maps, seed=0).vote
     observed = maps != -1
-    predictor.probability(vote, observed)
-    times = []
-    for _ in range(repeats):
+    rows = []
+    for i in range(repeats + 2):
         t0 = time.perf_counter()
-        predictor.probability(vote, observed)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+        vote = shipped.predict(maps, seed=i).vote
+        t1 = time.perf_counter()
+        shipped.probability(vote, observed)
+        t2 = time.perf_counter()
+        anchor.predict(maps, seed=i)
+        rows.append((t1 - t0, t2 - t1, t2 - t0, time.perf_counter() - t2))
+    network, calibration, calibrated, anchored = np.median(rows[2:], axis=0)
+    return {
+        "network": float(network),
+        "calibration": float(calibration),
+        "calibrated": float(calibrated),
+        "anchor": float(anchored),
+    }
 
 
 def time_paper(timed_steps: int = 2) -> dict:
@@ -148,15 +157,15 @@ def time_paper(timed_steps: int = 2) -> dict:
 def main(repeats: int = 10) -> dict:
     lean = Predictor.load(device="cpu")  # the shipped model
     default_s = time_predict(lean, repeats)
-    windows_s = time_predict(lean, repeats, windows=WINDOWS)
+    before = Predictor.from_config(preset("lean"), seed=0, device="cpu")
+    in_loop = time_in_loop_call(lean, before, 2 * repeats)
+    windows_s, calibration_s = in_loop["network"], in_loop["calibration"]
+    before_windows_s = in_loop["anchor"]
     # the same model in both number formats (the shipped config names one of them)
     windows_fp32_s = time_predict(lean, repeats, windows=WINDOWS, precision="float32")
     windows_bf16_s = time_predict(lean, repeats, windows=WINDOWS, precision="bfloat16")
     cast_s = time_denoiser(lean, lean.denoiser("bfloat16"), "bfloat16", repeats)
     autocast_s = time_denoiser(lean, lean.model, "bfloat16", repeats)
-    calibration_s = time_calibration(lean, repeats)
-    before = Predictor.from_config(preset("lean"), seed=0, device="cpu")
-    before_windows_s = time_predict(before, repeats, windows=WINDOWS)
     # Also on one thread: when other processes share the two cores, torch's spinning worker
     # threads can slow small ops down by 10x or more, and one thread is then the robust choice.
     threads = torch.get_num_threads()
@@ -182,7 +191,10 @@ def main(repeats: int = 10) -> dict:
         "cast_speedup_over_autocast": round(autocast_s / cast_s, 2),
         "four_windows_calibration_s": round(calibration_s, 3),
         "calibration": type(lean.calibration).__name__ if lean.calibration else None,
-        "four_windows_calibrated_s": round(windows_s + calibration_s, 3),
+        "four_windows_calibrated_s": round(in_loop["calibrated"], 3),
+        "four_windows_calibrated_ratio_to_lean_6_steps": round(
+            in_loop["calibrated"] / before_windows_s, 2
+        ),
         "default_precision": lean.config.precision,
         "budget_s": BUDGET_S,
         "within_budget": windows_s <= BUDGET_S,
@@ -203,7 +215,8 @@ def main(repeats: int = 10) -> dict:
         f"{lean.config.samples}, {one_thread_s:.3f} s on one thread; {WINDOWS} windows x K = "
         f"{lean.config.samples}: {windows_s:.3f} s (budget {BUDGET_S} s; lean at 6 steps, "
         f"K = {K}: {before_windows_s:.3f} s); its calibration "
-        f"({result['calibration']}) adds {calibration_s:.3f} s"
+        f"({result['calibration']}) adds {calibration_s:.3f} s: "
+        f"{result['four_windows_calibrated_ratio_to_lean_6_steps']}x the anchor"
     )
     print(f"lean + RGB-D conditioning (guidance {lean_cond.config.guidance}): {lean_cond_s:.3f} s")
     print(

@@ -35,13 +35,13 @@ def inputs(votes: np.ndarray, observed: np.ndarray) -> np.ndarray:
     """(N, 6, 40, 40, 23): vote, observed occupied, observed free, and the distances to
     observed, observed-occupied and observed-free space of the context features."""
     from scenesense_explore.predictor.config import VOXEL_SIZE_M
-    from scenesense_explore.predictor.context import CONTEXT_FEATURES, context_features
+    from scenesense_explore.predictor.context import CONTEXT_FEATURES, context_planes
 
-    features = context_features(votes, observed, VOXEL_SIZE_M)
+    planes = context_planes(votes, observed, VOXEL_SIZE_M)
     names = ("distance_observed_m", "distance_observed_occupied_m", "distance_observed_free_m")
     occupied = observed & (votes >= 0.5)
     channels = [votes, occupied, observed & ~occupied]
-    channels += [features[..., CONTEXT_FEATURES.index(n)] for n in names]
+    channels += [planes[CONTEXT_FEATURES.index(n)] for n in names]
     return np.stack(channels, axis=1).astype(np.float32)
 
 

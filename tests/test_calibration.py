@@ -4,7 +4,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from scenesense_explore.predictor.calibration import DistanceCalibration, VoteCalibration
-from scenesense_explore.predictor.context import CONTEXT_FEATURES, ContextCalibration
+from scenesense_explore.predictor.context import (
+    CONTEXT_FEATURES,
+    ContextCalibration,
+    context_features,
+    context_planes,
+)
 from scenesense_explore.predictor.scores import calibration
 
 
@@ -267,6 +272,24 @@ def test_context_calibration_keeps_observed_voxels_and_round_trips(seed, batched
     assert prob.min() >= 0 and prob.max() <= 1
     if batched:  # a window reads the same alone as in a batch
         np.testing.assert_allclose(cal.apply(vote[1], observed[1]), prob[1], atol=1e-6)
+
+
+def test_context_features_are_the_planes_at_the_unobserved_voxels():
+    vote, _, local_map, _ = context_world(2, n=3)
+    observed = local_map != -1
+    planes = context_planes(vote, observed, 0.1)
+    features = context_features(vote, observed, 0.1)
+    assert planes.shape == (len(CONTEXT_FEATURES), *vote.shape)
+    assert features.shape == ((~observed).sum(), len(CONTEXT_FEATURES))
+    assert features.flags.c_contiguous
+    np.testing.assert_array_equal(features, np.moveaxis(planes, 0, -1)[~observed])
+    # spot values by hand: the vote itself, the height, the clipped distances
+    np.testing.assert_array_equal(planes[CONTEXT_FEATURES.index("vote")], vote)
+    height = planes[CONTEXT_FEATURES.index("height")]
+    assert height[0, 0, 0, 0] == 0 and height[0, 0, 0, -1] == 1
+    distance = planes[CONTEXT_FEATURES.index("distance_observed_m")]
+    assert (distance[observed] == 0).all() and distance.max() <= 2.0
+    np.testing.assert_allclose(distance[0, 10:, 0, 0], 0.1 * np.arange(1, 31).clip(max=20))
 
 
 def test_bad_context_calibrations_are_refused():

@@ -22,6 +22,7 @@ from scenesense_explore.predictor.scores import (
     calibration,
     called_free,
     distance_bins,
+    distance_to_mask,
     distance_to_observed,
     error_rates,
     planner_scores,
@@ -95,6 +96,31 @@ def test_distance_to_observed_in_metres():
     assert dist[0, 0, 0, 5] == 0.0
     assert dist[0, 3, 4, 5] == pytest.approx(0.5)  # a 3-4-5 triangle of voxels
     assert np.isinf(dist[1]).all()  # nothing observed: everything infinitely far
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**31),
+    share=st.sampled_from([0.0, 1e-3, 0.02, 0.3, 0.9, 1.0]),
+    shape=st.tuples(st.integers(1, 3), st.integers(1, 12), st.integers(1, 12), st.integers(1, 9)),
+)
+def test_distance_to_mask_is_scipys_exact_transform(seed, share, shape):
+    from scipy import ndimage
+
+    mask = np.random.default_rng(seed).random(shape) < share
+    dist = distance_to_mask(mask, voxel_size=0.1)
+    assert dist.dtype == np.float32 and dist.shape == shape
+    for window, got in zip(mask, dist, strict=True):
+        if window.any():
+            want = (ndimage.distance_transform_edt(~window) * 0.1).astype(np.float32)
+            np.testing.assert_array_equal(got, want)
+        else:
+            assert np.isinf(got).all()
+
+
+def test_distance_to_mask_wants_a_batch_of_windows():
+    with pytest.raises(ValueError, match="N, X, Y, Z"):
+        distance_to_mask(np.zeros((40, 40, 23), bool), voxel_size=0.1)
 
 
 def test_a_bin_edge_belongs_to_the_bin_below_it():

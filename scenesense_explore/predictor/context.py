@@ -62,14 +62,15 @@ def as_windows(vote: np.ndarray, observed: np.ndarray) -> tuple[np.ndarray, np.n
     return (vote, observed) if vote.ndim == 4 else (vote[None], observed[None])
 
 
-def context_features(vote: np.ndarray, observed: np.ndarray, voxel_size: float) -> np.ndarray:
-    """(N, 40, 40, 23, len(CONTEXT_FEATURES)) float32 features of every voxel of (N, 40, 40,
-    23) votes and observed masks."""
+def context_planes(vote: np.ndarray, observed: np.ndarray, voxel_size: float) -> np.ndarray:
+    """(len(CONTEXT_FEATURES), N, 40, 40, 23) float32: every feature of every voxel of (N, 40,
+    40, 23) votes and observed masks, one contiguous plane per feature."""
     vote = np.asarray(vote, np.float32)
     observed = np.asarray(observed, bool)
     _, nx, ny, nz = vote.shape
     occupied = observed & (vote >= 0.5)
-    out = np.empty((*vote.shape, len(CONTEXT_FEATURES)), np.float32)
+    free = observed & ~occupied
+    out = np.empty((len(CONTEXT_FEATURES), *vote.shape), np.float32)
 
     def vote_mean(size: tuple[int, int, int]) -> np.ndarray:
         return ndimage.uniform_filter(vote, size=(1, *size), mode="nearest")
@@ -77,25 +78,32 @@ def context_features(vote: np.ndarray, observed: np.ndarray, voxel_size: float) 
     def share(mask: np.ndarray, size: tuple[int, int, int]) -> np.ndarray:
         return ndimage.uniform_filter(mask.astype(np.float32), size=(1, *size), mode="constant")
 
-    out[..., 0] = vote
-    out[..., 1] = vote_mean((3, 3, 3))
-    out[..., 2] = vote_mean((5, 5, 1))
-    out[..., 3] = vote[..., BAND_LAYERS].mean(axis=3, keepdims=True)
-    for j, mask in ((5, occupied), (6, observed & ~occupied)):
-        out[..., j] = np.minimum(distance_to_mask(mask, voxel_size), DISTANCE_CLIP_M)
-    out[..., 4] = np.minimum(out[..., 5], out[..., 6])  # observed is occupied or free
-    out[..., 7] = np.arange(nz, dtype=np.float32) / max(nz - 1, 1)
+    out[0] = vote
+    out[1] = vote_mean((3, 3, 3))
+    out[2] = vote_mean((5, 5, 1))
+    out[3] = vote[..., BAND_LAYERS].mean(axis=3, keepdims=True)
+    for j, mask in ((5, occupied), (6, free)):
+        np.minimum(distance_to_mask(mask, voxel_size), DISTANCE_CLIP_M, out=out[j])
+    np.minimum(out[5], out[6], out=out[4])  # observed is occupied or free
+    out[7] = np.arange(nz, dtype=np.float32) / max(nz - 1, 1)
     ix, iy = np.arange(nx), np.arange(ny)
     edge = np.minimum.outer(np.minimum(ix, nx - 1 - ix), np.minimum(iy, ny - 1 - iy))
-    out[..., 8] = (edge * voxel_size)[:, :, None]
-    out[..., 9] = vote_mean((9, 9, 1))
-    out[..., 10] = share(occupied, (5, 5, 5))
-    out[..., 11] = share(observed & ~occupied, (5, 5, 5))
-    out[..., 12] = vote_mean((17, 17, 1))
-    out[..., 13] = share(occupied, (9, 9, 1))
-    out[..., 14] = occupied[..., BAND_LAYERS].mean(axis=3, keepdims=True)
-    out[..., 15] = ndimage.maximum_filter(vote, size=(1, 3, 3, 3), mode="nearest")
+    out[8] = (edge * voxel_size)[:, :, None]
+    out[9] = vote_mean((9, 9, 1))
+    out[10] = share(occupied, (5, 5, 5))
+    out[11] = share(free, (5, 5, 5))
+    out[12] = vote_mean((17, 17, 1))
+    out[13] = share(occupied, (9, 9, 1))
+    out[14] = occupied[..., BAND_LAYERS].mean(axis=3, keepdims=True)
+    out[15] = ndimage.maximum_filter(vote, size=(1, 3, 3, 3), mode="nearest")
     return out
+
+
+def context_features(vote: np.ndarray, observed: np.ndarray, voxel_size: float) -> np.ndarray:
+    """(M, len(CONTEXT_FEATURES)) float32 features of the M unobserved voxels (in C order) of
+    (N, 40, 40, 23) votes and observed masks: what the calibration reads."""
+    planes = context_planes(vote, observed, voxel_size)
+    return np.ascontiguousarray(planes[:, ~np.asarray(observed, bool)].T)
 
 
 @dataclass(frozen=True)
@@ -158,8 +166,9 @@ class ContextCalibration:
         out = batch_vote.copy()
         unknown = ~batch_observed
         if unknown.any():
-            features = context_features(batch_vote, batch_observed, VOXEL_SIZE_M)
-            out[unknown] = self.probability(features[unknown])
+            out[unknown] = self.probability(
+                context_features(batch_vote, batch_observed, VOXEL_SIZE_M)
+            )
         return out.reshape(shape)
 
     @classmethod
@@ -184,7 +193,7 @@ class ContextCalibration:
             [
                 context_features(
                     vote[i : i + FEATURE_CHUNK], ~unknown[i : i + FEATURE_CHUNK], VOXEL_SIZE_M
-                )[unknown[i : i + FEATURE_CHUNK]]
+                )
                 for i in range(0, len(vote), FEATURE_CHUNK)
             ]
         )
