@@ -49,6 +49,7 @@ FIT_EPOCHS = 4
 FIT_BATCH = 8192
 FIT_LR = 3e-3
 FEATURE_CHUNK = 64  # windows whose features are made at once while fitting (memory)
+MLP_ROWS = 2048  # voxels through the MLP at once (its activations stay in cache)
 
 
 def as_windows(vote: np.ndarray, observed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -103,7 +104,8 @@ def context_features(vote: np.ndarray, observed: np.ndarray, voxel_size: float) 
     """(M, len(CONTEXT_FEATURES)) float32 features of the M unobserved voxels (in C order) of
     (N, 40, 40, 23) votes and observed masks: what the calibration reads."""
     planes = context_planes(vote, observed, voxel_size)
-    return np.ascontiguousarray(planes[:, ~np.asarray(observed, bool)].T)
+    unobserved = np.flatnonzero(~np.asarray(observed, bool))  # faster than a boolean mask
+    return np.ascontiguousarray(planes.reshape(len(planes), -1)[:, unobserved].T)
 
 
 @dataclass(frozen=True)
@@ -143,19 +145,29 @@ class ContextCalibration:
             raise ValueError("context calibration must end in one output")
 
     def probability(self, features: np.ndarray) -> np.ndarray:
-        """(M,) probabilities of (M, len(CONTEXT_FEATURES)) features (in torch, float32: its
-        SiLU is several times faster than numpy's on this CPU)."""
+        """(M,) probabilities of (M, len(CONTEXT_FEATURES)) features, in torch (its SiLU is
+        several times faster than numpy's on this CPU) and in blocks of ``MLP_ROWS`` rows,
+        whose activations stay in cache (bit for bit the same as all rows at once)."""
         import torch
 
-        with torch.no_grad():
-            h = torch.from_numpy(np.ascontiguousarray(features, np.float32))
-            mean = torch.tensor(self.mean, dtype=torch.float32)
-            h = (h - mean) / torch.tensor(self.std, dtype=torch.float32)
-            for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-                h = torch.addmm(torch.from_numpy(b), h, torch.from_numpy(w).T)
-                if i < len(self.weights) - 1:
-                    h = torch.nn.functional.silu(h)
-            return torch.sigmoid(h[:, 0]).numpy()
+        features = np.ascontiguousarray(features, np.float32)
+        out = np.empty(len(features), np.float32)
+        mean = torch.tensor(self.mean, dtype=torch.float32)
+        std = torch.tensor(self.std, dtype=torch.float32)
+        layers = [
+            (torch.from_numpy(w).T, torch.from_numpy(b))
+            for w, b in zip(self.weights, self.biases, strict=True)
+        ]
+        with torch.inference_mode():
+            rows = torch.from_numpy(features)
+            for start in range(0, len(features), MLP_ROWS):
+                h = (rows[start : start + MLP_ROWS] - mean) / std
+                for i, (w, b) in enumerate(layers):
+                    h = torch.addmm(b, h, w)
+                    if i < len(layers) - 1:
+                        h = torch.nn.functional.silu(h)
+                out[start : start + MLP_ROWS] = torch.sigmoid(h[:, 0]).numpy()
+        return out
 
     def apply(self, vote: np.ndarray, observed: np.ndarray) -> np.ndarray:
         """The probability of a prediction's voxels, as ``VoteCalibration.apply``: the
