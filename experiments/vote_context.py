@@ -163,20 +163,40 @@ def validation_votes(args) -> tuple:
     return data, house, votes, unknown, band, held_out
 
 
+def cross_fitted(fit, vote: np.ndarray, data, unknown: np.ndarray, held_out: list) -> np.ndarray:
+    """Every frame's probabilities from a calibration fitted on the other fold's houses:
+    ``fit(votes, gt, local_map, fold)`` returns one (anything with ``apply``)."""
+    out = np.empty(vote.shape, np.float32)
+    for fold, test in enumerate(held_out):
+        calibration = fit(vote[~test], data.gt[~test], data.local_map[~test], fold)
+        out[test] = calibration.apply(vote[test], ~unknown[test])
+    return out
+
+
+def context_fit(seed: int):
+    """A ``cross_fitted`` fit: the context MLP, seeded by the fold."""
+    from scenesense_explore.predictor import ContextCalibration
+
+    def fit(vote: np.ndarray, gt: np.ndarray, local_map: np.ndarray, fold: int):
+        return ContextCalibration.fit(vote, gt, local_map, seed=seed + fold)
+
+    return fit
+
+
 def main() -> None:
-    from scenesense_explore.predictor import ContextCalibration, DistanceCalibration, Predictor
+    from scenesense_explore.predictor import DistanceCalibration, Predictor
     from scenesense_explore.predictor.context import CONTEXT_FEATURES
 
     args = cross_fit_parser(__doc__.splitlines()[0]).parse_args()
     k = Predictor.load(args.checkpoint).config.samples
     data, house, votes, unknown, band, held_out = validation_votes(args)
-    context = np.empty(votes.shape, np.float32)
-    by_distance = np.empty(votes.shape, np.float32)
-    for i, test_frames in enumerate(held_out):
-        fit = (votes[~test_frames], data.gt[~test_frames], data.local_map[~test_frames])
-        held = (votes[test_frames], ~unknown[test_frames])
-        context[test_frames] = ContextCalibration.fit(*fit, seed=args.seed + i).apply(*held)
-        by_distance[test_frames] = DistanceCalibration.fit(*fit, k).apply(*held)
+    folds = (data, unknown, held_out)
+    context = cross_fitted(context_fit(args.seed), votes, *folds)
+    by_distance = cross_fitted(
+        lambda vote, gt, local_map, fold: DistanceCalibration.fit(vote, gt, local_map, k),
+        votes,
+        *folds,
+    )
     scores = {"vote": votes, "distance tables": by_distance, "context MLP": context}
     results, summaries, at_best = score_all(scores, data, unknown, band)
     record = {

@@ -22,7 +22,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 
 from predictor_paired import paired_intervals
-from vote_context import cross_fit_parser, score_all, validation_votes
+from vote_context import (
+    context_fit,
+    cross_fit_parser,
+    cross_fitted,
+    score_all,
+    validation_votes,
+)
 
 CHANNELS = 16
 DILATIONS = (1, 2, 4, 1)
@@ -89,20 +95,16 @@ def fit_and_predict(x_fit, y_fit, mask_fit, x_held, seed: int) -> np.ndarray:
 
 
 def main() -> None:
-    from scenesense_explore.predictor import ContextCalibration, Predictor
+    from scenesense_explore.predictor import Predictor
 
     args = cross_fit_parser(__doc__.splitlines()[0]).parse_args()
     Predictor.load(args.checkpoint)  # a bad checkpoint fails before the votes are made
     data, house, votes, unknown, band, held_out = validation_votes(args)
     x = inputs(votes, ~unknown)
-    context = np.empty(votes.shape, np.float32)
+    context = cross_fitted(context_fit(args.seed), votes, data, unknown, held_out)
     refined = np.empty(votes.shape, np.float32)
     seconds = 0.0
     for i, test in enumerate(held_out):
-        fit = (votes[~test], data.gt[~test], data.local_map[~test])
-        context[test] = ContextCalibration.fit(*fit, seed=args.seed + i).apply(
-            votes[test], ~unknown[test]
-        )
         t0 = time.perf_counter()
         refined[test] = fit_and_predict(
             x[~test], data.gt[~test], unknown[~test], x[test], seed=args.seed + i
