@@ -49,7 +49,7 @@ FIT_EPOCHS = 4
 FIT_BATCH = 8192
 FIT_LR = 3e-3
 FEATURE_CHUNK = 64  # windows whose features are made at once while fitting (memory)
-MLP_ROWS = 2048  # voxels through the MLP at once (its activations stay in cache)
+MLP_ROWS = 8192  # voxels through the MLP at once (its activations stay in cache)
 
 
 def as_windows(vote: np.ndarray, observed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
