@@ -9,11 +9,7 @@ Training: :func:`train` on ``.npz`` shards (see :mod:`.data`); evaluation agains
 map: :func:`evaluate_predictor`; metrics: :mod:`.metrics_eval`.
 """
 
-from scenesense_explore.predictor.calibration import (
-    DistanceCalibration,
-    VoteCalibration,
-    calibrate_checkpoint,
-)
+from scenesense_explore.predictor.calibration import DistanceCalibration, VoteCalibration
 from scenesense_explore.predictor.checkpoint import (
     CheckpointError,
     CheckpointNotFoundError,
@@ -33,7 +29,11 @@ from scenesense_explore.predictor.config import (
 )
 from scenesense_explore.predictor.context import ContextCalibration
 from scenesense_explore.predictor.data import load_shards, write_shard
-from scenesense_explore.predictor.evaluation import evaluate_predictor, load_eval_data
+from scenesense_explore.predictor.evaluation import (
+    calibrate_checkpoint,
+    evaluate_predictor,
+    load_eval_data,
+)
 from scenesense_explore.predictor.model import OccupancyDenoiser, build_model
 from scenesense_explore.predictor.predict import DEFAULT_WEIGHTS, Prediction, Predictor
 from scenesense_explore.predictor.training import TrainResult, train

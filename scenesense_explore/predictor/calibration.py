@@ -8,14 +8,13 @@ vote to that share, interpolating between levels (so other K read the same table
 voxel, because the same vote means less far from what the robot has seen (on validation, vote
 0.75 was 89 % occupied within 0.2 m of an observed voxel and 36 % at 0.5-1 m).
 :class:`~scenesense_explore.predictor.context.ContextCalibration` reads the vote's whole
-neighbourhood. :func:`calibrate_checkpoint` fits any of the three (``CALIBRATIONS``).
+neighbourhood. ``evaluation.calibrate_checkpoint`` fits any of the three (``CALIBRATIONS``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -192,39 +191,3 @@ def _pool_adjacent(values: np.ndarray, weights: np.ndarray) -> list[float]:
     for mean, _, length in blocks:
         out += [mean] * int(length)
     return out
-
-
-def calibrate_checkpoint(
-    checkpoint: str | Path,
-    data_dir: str | Path,
-    *,
-    k: int | None = None,
-    steps: int | None = None,
-    seed: int = 0,
-    kind: str = "levels",
-    progress: bool = True,
-) -> Calibration:
-    """Fit the vote calibration of ``checkpoint`` on the frames of ``data_dir`` (a validation
-    split) at ``k`` samples and ``steps`` (default: the checkpoint's), of a ``kind`` of
-    ``CALIBRATIONS`` (one table; one per bin of distance to the observed voxels; the context
-    MLP), and store it in the checkpoint's metadata."""
-    from scenesense_explore.predictor.checkpoint import update_metadata
-    from scenesense_explore.predictor.evaluation import load_eval_data, predict_votes
-    from scenesense_explore.predictor.predict import Predictor
-    from scenesense_explore.predictor.scores import calibration
-
-    if kind not in CALIBRATIONS:
-        raise ValueError(f"unknown calibration kind {kind!r}; choose from {CALIBRATIONS}")
-    predictor = Predictor.load(checkpoint)
-    k = predictor.config.samples if k is None else k
-    data = load_eval_data(data_dir)
-    votes = predict_votes(predictor, data, k=k, steps=steps, seed=seed, progress=progress)
-    if kind == "context":
-        fitted: Calibration = ContextCalibration.fit(votes, data.gt, data.local_map, seed)
-    elif kind == "distance":
-        fitted = DistanceCalibration.fit(votes, data.gt, data.local_map, k)
-    else:
-        fitted = VoteCalibration.from_levels(calibration(votes, data.gt, data.local_map, k))
-    record = {**fitted.to_dict(), "data": str(data_dir), "k": k, "steps": steps, "seed": seed}
-    update_metadata(checkpoint, **{METADATA_KEY: record})
-    return fitted

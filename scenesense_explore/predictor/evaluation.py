@@ -11,6 +11,15 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from scenesense_explore.mapping import UNKNOWN
+from scenesense_explore.predictor.calibration import (
+    CALIBRATIONS,
+    METADATA_KEY,
+    Calibration,
+    DistanceCalibration,
+    VoteCalibration,
+)
+from scenesense_explore.predictor.checkpoint import update_metadata
+from scenesense_explore.predictor.context import ContextCalibration
 from scenesense_explore.predictor.data import read_shard, shard_paths
 from scenesense_explore.predictor.metrics_eval import (
     fid_kid,
@@ -175,3 +184,34 @@ def predict_votes(
         )
         votes[start:stop] = result.vote
     return votes
+
+
+def calibrate_checkpoint(
+    checkpoint: str | Path,
+    data_dir: str | Path,
+    *,
+    k: int | None = None,
+    steps: int | None = None,
+    seed: int = 0,
+    kind: str = "levels",
+    progress: bool = True,
+) -> Calibration:
+    """Fit the vote calibration of ``checkpoint`` on the frames of ``data_dir`` (a validation
+    split) at ``k`` samples and ``steps`` (default: the checkpoint's), of a ``kind`` of
+    ``CALIBRATIONS`` (one table; one per bin of distance to the observed voxels; the context
+    MLP), and store it in the checkpoint's metadata."""
+    if kind not in CALIBRATIONS:
+        raise ValueError(f"unknown calibration kind {kind!r}; choose from {CALIBRATIONS}")
+    predictor = Predictor.load(checkpoint)
+    k = predictor.config.samples if k is None else k
+    data = load_eval_data(data_dir)
+    votes = predict_votes(predictor, data, k=k, steps=steps, seed=seed, progress=progress)
+    if kind == "context":
+        fitted: Calibration = ContextCalibration.fit(votes, data.gt, data.local_map, seed)
+    elif kind == "distance":
+        fitted = DistanceCalibration.fit(votes, data.gt, data.local_map, k)
+    else:
+        fitted = VoteCalibration.from_levels(calibration(votes, data.gt, data.local_map, k))
+    record = {**fitted.to_dict(), "data": str(data_dir), "k": k, "steps": steps, "seed": seed}
+    update_metadata(checkpoint, **{METADATA_KEY: record})
+    return fitted

@@ -136,7 +136,7 @@ def fid_kid(
     from cleanfid import fid
     from PIL import Image
 
-    from scenesense_explore.predictor.predict import pick_device
+    from scenesense_explore.predictor.model import pick_device
 
     dev = pick_device(device)
     with tempfile.TemporaryDirectory() as tmp:

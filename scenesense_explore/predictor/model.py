@@ -125,3 +125,10 @@ def to_model_layout(grids: np.ndarray) -> np.ndarray:
 def from_model_layout(grids: np.ndarray) -> np.ndarray:
     """Inverse of :func:`to_model_layout`."""
     return np.moveaxis(grids, -3, -1)
+
+
+def pick_device(device: str | torch.device | None = None) -> torch.device:
+    """``device`` if given, else CUDA when available, else the CPU."""
+    if device is not None:
+        return torch.device(device)
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")

@@ -28,6 +28,7 @@ from scenesense_explore.predictor.model import (
     build_model,
     count_parameters,
     from_model_layout,
+    pick_device,
     to_model_layout,
 )
 from scenesense_explore.predictor.sampling import sample_occupancy
@@ -88,13 +89,6 @@ def located(
     prediction.origin = prediction.first_key * float(voxel_size)
     prediction.observed = maps != UNKNOWN
     return prediction
-
-
-def pick_device(device: str | torch.device | None = None) -> torch.device:
-    """``device`` if given, else CUDA when available, else the CPU."""
-    if device is not None:
-        return torch.device(device)
-    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
 
 def check_local_maps(local_map: np.ndarray) -> tuple[np.ndarray, bool]:

@@ -35,8 +35,12 @@ from scenesense_explore.predictor.checkpoint import (
 from scenesense_explore.predictor.config import GRID_SHAPE, PRECISIONS, PredictorConfig
 from scenesense_explore.predictor.config import preset as preset_config
 from scenesense_explore.predictor.data import OccupancyData, augment_batch, load_shards
-from scenesense_explore.predictor.model import OccupancyDenoiser, build_model, to_model_layout
-from scenesense_explore.predictor.predict import pick_device
+from scenesense_explore.predictor.model import (
+    OccupancyDenoiser,
+    build_model,
+    pick_device,
+    to_model_layout,
+)
 from scenesense_explore.predictor.sampling import autocast, training_scheduler
 from scenesense_explore.predictor.scores import BAND_LAYERS
 
