@@ -86,6 +86,12 @@ def test_calibrate_checkpoint_stores_the_table_and_the_planner_reads_it(tmp_path
     local_map = np.where(rng.random(gt.shape) < 0.5, gt.astype(np.int8), -1).astype(np.int8)
     write_shard(tmp_path / "val" / "a.npz", local_map, gt)
     assert Predictor.load(ckpt).calibration is None
+    # a stored context calibration of another feature set does not load, and is fitted anew
+    from scenesense_explore.predictor.checkpoint import update_metadata
+
+    update_metadata(ckpt, vote_calibration={"kind": "context", "features": ["vote"]})
+    with pytest.raises(ValueError, match="invalid context calibration"):
+        Predictor.load(ckpt)
     args = ["calibrate", "--checkpoint", str(ckpt), "--data", str(tmp_path / "val")]
     assert main(args + ["--kind", kind]) == 0
     predictor = Predictor.load(ckpt)

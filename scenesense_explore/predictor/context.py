@@ -2,13 +2,15 @@
 
 A vote of K samples is a noisy estimate, and the same vote means different things next to an
 observed wall and deep in unseen space. :class:`ContextCalibration` reads, for each unobserved
-voxel, the vote, its means over neighbourhoods of growing size, the distances to the nearest
-observed (occupied, free) voxel, the observed occupancy around it, its height and its distance
-to the window's edge (``CONTEXT_FEATURES``), and maps them to the share of such voxels truly
-occupied with a 2-layer MLP fitted on validation (logistic loss). Only the vote and the mask of
-observed voxels go in (an observed voxel's vote is its state, since the samples are inpainted),
-so it stands wherever a vote table does; observed voxels keep their 0 or 1. Its weights are a
-few thousand numbers kept as JSON in the checkpoint's config; nothing is unpickled.
+voxel, the vote, its means over neighbourhoods of growing size (in its layer up to 3.3 m
+across, and in the layers above and below), the vote of its whole column, the distances to the
+nearest observed (occupied, free) voxel, the observed occupancy around it and in its column,
+its height and its distance to the window's edge (``CONTEXT_FEATURES``), and maps them to the
+share of such voxels truly occupied with a 2-layer MLP fitted on validation (logistic loss).
+Only the vote and the mask of observed voxels go in (an observed voxel's vote is its state,
+since the samples are inpainted), so it stands wherever a vote table does; observed voxels keep
+their 0 or 1. Its weights are a few thousand numbers kept as JSON in the checkpoint's config;
+nothing is unpickled.
 """
 
 from __future__ import annotations
@@ -41,6 +43,12 @@ CONTEXT_FEATURES = (
     "observed_occupied_9x9_layer",
     "column_band_observed_occupied",
     "vote_max_3x3x3",
+    "column_vote_max",
+    "column_vote_mean",
+    "vote_mean_5x5_below",
+    "vote_mean_5x5_above",
+    "column_observed_free",
+    "vote_mean_33x33_layer",
 )
 DISTANCE_CLIP_M = 2.0  # distances beyond this read as this far
 HIDDEN = 32  # units of each of the MLP's two hidden layers
@@ -97,6 +105,12 @@ def context_planes(vote: np.ndarray, observed: np.ndarray, voxel_size: float) ->
     out[13] = share(occupied, (9, 9, 1))
     out[14] = occupied[..., BAND_LAYERS].mean(axis=3, keepdims=True)
     out[15] = ndimage.maximum_filter(vote, size=(1, 3, 3, 3), mode="nearest")
+    out[16] = vote.max(axis=3, keepdims=True)  # the whole column, floor to ceiling
+    out[17] = vote.mean(axis=3, keepdims=True)
+    out[18, ..., 1:], out[18, ..., 0] = out[2, ..., :-1], out[2, ..., 0]  # the floor: its own
+    out[19, ..., :-1], out[19, ..., -1] = out[2, ..., 1:], out[2, ..., -1]  # the top: its own
+    out[20] = free.mean(axis=3, keepdims=True)
+    out[21] = vote_mean((33, 33, 1))
     return out
 
 

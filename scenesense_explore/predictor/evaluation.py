@@ -18,7 +18,7 @@ from scenesense_explore.predictor.calibration import (
     DistanceCalibration,
     VoteCalibration,
 )
-from scenesense_explore.predictor.checkpoint import update_metadata
+from scenesense_explore.predictor.checkpoint import load_checkpoint, update_metadata
 from scenesense_explore.predictor.context import ContextCalibration
 from scenesense_explore.predictor.data import read_shard, shard_paths
 from scenesense_explore.predictor.metrics_eval import (
@@ -202,7 +202,9 @@ def calibrate_checkpoint(
     MLP), and store it in the checkpoint's metadata."""
     if kind not in CALIBRATIONS:
         raise ValueError(f"unknown calibration kind {kind!r}; choose from {CALIBRATIONS}")
-    predictor = Predictor.load(checkpoint)
+    model, _, metadata = load_checkpoint(checkpoint)
+    # the calibration is fitted again here: one of an older feature set need not load
+    predictor = Predictor(model, {k: v for k, v in metadata.items() if k != METADATA_KEY})
     k = predictor.config.samples if k is None else k
     data = load_eval_data(data_dir)
     votes = predict_votes(predictor, data, k=k, steps=steps, seed=seed, progress=progress)
