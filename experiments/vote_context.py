@@ -173,6 +173,17 @@ def cross_fitted(fit, vote: np.ndarray, data, unknown: np.ndarray, held_out: lis
     return out
 
 
+def record_head(args, house: np.ndarray) -> dict:
+    """The fields every cross-fitted record starts with: the split, the stride, the frames
+    and the houses scored."""
+    return {
+        "val": str(args.val),
+        "stride": args.stride,
+        "frames": len(house),
+        "houses": len(np.unique(house)),
+    }
+
+
 def context_fit(seed: int):
     """A ``cross_fitted`` fit: the context MLP, seeded by the fold."""
     from scenesense_explore.predictor import ContextCalibration
@@ -200,10 +211,7 @@ def main() -> None:
     scores = {"vote": votes, "distance tables": by_distance, "context MLP": context}
     results, summaries, at_best = score_all(scores, data, unknown, band)
     record = {
-        "val": str(args.val),
-        "stride": args.stride,
-        "frames": len(house),
-        "houses": len(np.unique(house)),
+        **record_head(args, house),
         "samples": k,
         "features": list(CONTEXT_FEATURES),
         "summary": summaries,

@@ -26,6 +26,7 @@ from vote_context import (
     context_fit,
     cross_fit_parser,
     cross_fitted,
+    record_head,
     score_all,
     validation_votes,
 )
@@ -114,9 +115,7 @@ def main() -> None:
     scores = {"vote": votes, "context MLP": context, "3-D refiner": refined}
     results, summaries, at_best = score_all(scores, data, unknown, band)
     record = {
-        "val": str(args.val),
-        "stride": args.stride,
-        "frames": len(house),
+        **record_head(args, house),
         "refiner": {"channels": CHANNELS, "dilations": DILATIONS, "epochs": EPOCHS, "lr": LR},
         "refiner_fit_s": round(seconds, 1),
         "summary": summaries,

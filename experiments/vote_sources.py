@@ -30,6 +30,7 @@ from vote_context import (
     context_fit,
     cross_fit_parser,
     cross_fitted,
+    record_head,
     score_all,
     validation_votes,
 )
@@ -123,10 +124,7 @@ def main() -> None:
     results, summaries, at_best = score_all(scores, data, unknown, band)
     base = at_best["context MLP on vote"]
     record = {
-        "val": str(args.val),
-        "stride": args.stride,
-        "frames": len(house),
-        "houses": len(np.unique(house)),
+        **record_head(args, house),
         "summary": summaries,
         "differences_at_best_vs_context_mlp_on_vote": {
             name: paired_intervals(base, at_best[f"context MLP on {name}"], house)

@@ -277,7 +277,7 @@ def test_context_calibration_keeps_observed_voxels_and_round_trips(seed, batched
     assert prob.shape == shape and prob.dtype == np.float32
     assert prob.min() >= 0 and prob.max() <= 1
     if batched:  # a window reads the same alone as in a batch
-        np.testing.assert_allclose(cal.apply(vote[1], observed[1]), prob[1], atol=1e-5)
+        np.testing.assert_allclose(cal.apply(vote[1], observed[1]), prob[1], atol=1e-6)
 
 
 def test_context_features_are_the_planes_at_the_unobserved_voxels():

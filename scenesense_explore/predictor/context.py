@@ -161,7 +161,7 @@ class ContextCalibration:
     def probability(self, features: np.ndarray) -> np.ndarray:
         """(M,) probabilities of (M, len(CONTEXT_FEATURES)) features, in torch (its SiLU is
         several times faster than numpy's on this CPU) and in blocks of ``MLP_ROWS`` rows,
-        whose activations stay in cache (bit for bit the same as all rows at once)."""
+        whose activations stay in cache."""
         import torch
 
         features = np.ascontiguousarray(features, np.float32)
@@ -192,9 +192,12 @@ class ContextCalibration:
         out = batch_vote.copy()
         unknown = ~batch_observed
         if unknown.any():
-            out[unknown] = self.probability(
-                context_features(batch_vote, batch_observed, VOXEL_SIZE_M)
-            )
+            features = context_features(batch_vote, batch_observed, VOXEL_SIZE_M)
+            # window by window, so that a window reads the same alone as in a batch (a
+            # matrix product's rounding depends on the rows it is given)
+            per_window = np.cumsum(unknown.reshape(len(unknown), -1).sum(axis=1))[:-1]
+            parts = np.split(features, per_window)
+            out[unknown] = np.concatenate([self.probability(part) for part in parts])
         return out.reshape(shape)
 
     @classmethod
