@@ -303,6 +303,9 @@ def test_bad_context_calibrations_are_refused():
 
     vote, truth, local_map, _ = context_world(2, n=2)
     good = ContextCalibration.fit(vote, truth, local_map, seed=0, voxels=20_000).to_dict()
+    wide = ContextCalibration.fit(vote, truth, local_map, seed=0, voxels=20_000, hidden=48)
+    assert [w.shape for w in wide.weights] == [(48, len(CONTEXT_FEATURES)), (48, 48), (1, 48)]
+    assert calibration_from_dict(wide.to_dict()) == wide
     with pytest.raises(ValueError, match="fit it again"):
         calibration_from_dict({**good, "features": good["features"][:-1]})
     with pytest.raises(ValueError, match="does not chain"):

@@ -208,10 +208,11 @@ class ContextCalibration:
         local_map: np.ndarray,
         seed: int = 0,
         voxels: int = FIT_VOXELS,
+        hidden: int = HIDDEN,
     ) -> ContextCalibration:
         """Fit on (N, 40, 40, 23) votes, truths and maps (their unobserved voxels, at most
-        ``voxels`` of them drawn at random), seeded; torch's global random state is left
-        as it was."""
+        ``voxels`` of them drawn at random), seeded, with ``hidden`` units in each hidden
+        layer; torch's global random state is left as it was."""
         import torch
 
         unknown = np.asarray(local_map) == UNKNOWN
@@ -234,11 +235,11 @@ class ContextCalibration:
         with torch.random.fork_rng():
             torch.manual_seed(seed)
             net = torch.nn.Sequential(
-                torch.nn.Linear(x.shape[1], HIDDEN),
+                torch.nn.Linear(x.shape[1], hidden),
                 torch.nn.SiLU(),
-                torch.nn.Linear(HIDDEN, HIDDEN),
+                torch.nn.Linear(hidden, hidden),
                 torch.nn.SiLU(),
-                torch.nn.Linear(HIDDEN, 1),
+                torch.nn.Linear(hidden, 1),
             )
             xt, yt = torch.from_numpy((x - mean) / std), torch.from_numpy(y)
             opt = torch.optim.Adam(net.parameters(), lr=FIT_LR)
