@@ -598,8 +598,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--generator",
         choices=tuple(GENERATORS),
         default="default",
-        help="procedural generator setting (varied: the predictor's training houses; "
-        "wide-thin-bare: its generalisation set)",
+        help="procedural generator setting (varied, varied-sparse: the predictor's training "
+        "houses, the second with little or no furniture; wide-thin-bare: its generalisation set)",
     )
     p.add_argument(
         "--house",

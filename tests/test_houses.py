@@ -53,9 +53,12 @@ def test_houses_are_valid_and_connected(seed):
     assert reach[i, j], "start pose must be in the reachable area"
 
 
-@pytest.mark.parametrize("seed", [0, 3, 9, 17, 22, 41, 160])
-def test_varied_houses_are_valid_connected_and_keep_out_of_the_generalisation_set(seed):
-    cfg = GENERATORS["varied"]
+@pytest.mark.parametrize(
+    ("generator", "seed"),
+    [("varied", s) for s in (0, 3, 9, 17, 22, 41, 160)] + [("varied-sparse", s) for s in (1, 5)],
+)
+def test_varied_houses_are_valid_connected_and_keep_out_of_the_generalisation_set(generator, seed):
+    cfg = GENERATORS[generator]
     house = generate_house(seed, cfg)
     ok, _nav, reach = connectivity_report(house.ground_truth, house.rooms, cfg)
     assert ok

@@ -7,7 +7,7 @@ boxes, its ground truth is exact, and MuJoCo can use the same boxes as collision
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import ndimage
@@ -78,18 +78,21 @@ class HouseConfig:
 
 
 # Named generator settings. ``wide-thin-bare`` (larger rooms, thin walls, no furniture) is
-# the predictor's generalisation set: it is never used for training data, and ``varied``
-# (the predictor's training houses) keeps out of its room widths and wall thicknesses.
+# the predictor's generalisation set: it is never used for training data, and the training
+# settings ``varied`` and ``varied-sparse`` (the same rooms with little or no furniture) keep
+# out of its room widths and wall thicknesses.
+VARIED = HouseConfig(
+    aspect=(1.1, 2.6),
+    hallway_width=(1.0, 2.0),
+    room_width=(2.2, 4.2),
+    open_plan=0.3,
+    merge_rooms=0.2,
+    furniture_density=(0.3, 1.8),
+)
 GENERATORS = {
     "default": HouseConfig(),
-    "varied": HouseConfig(
-        aspect=(1.1, 2.6),
-        hallway_width=(1.0, 2.0),
-        room_width=(2.2, 4.2),
-        open_plan=0.3,
-        merge_rooms=0.2,
-        furniture_density=(0.3, 1.8),
-    ),
+    "varied": VARIED,
+    "varied-sparse": replace(VARIED, furniture_density=(0.0, 0.15)),
     "wide-thin-bare": HouseConfig(
         room_width=(4.4, 6.0), wall_thickness=(0.05, 0.08), furniture_tries=0
     ),
