@@ -98,6 +98,42 @@ def paired_intervals(base: dict, other: dict, house: np.ndarray, seed: int = 0) 
     return out
 
 
+def house_spread(counts: dict, house: np.ndarray, seed: int = 0) -> dict:
+    """The ``SCORES`` of each house and of all frames, with 95 % intervals from resampling
+    whole houses ``RESAMPLES`` times (how far another draw of houses could move them)."""
+    rng = np.random.default_rng(seed)
+    houses = np.unique(house)
+    groups = [np.flatnonzero(house == h) for h in houses]
+    draws = np.array(
+        [
+            pooled(
+                counts,
+                np.concatenate([groups[i] for i in rng.integers(0, len(groups), len(groups))]),
+            )
+            for _ in range(RESAMPLES)
+        ]
+    )
+    low, high = np.percentile(draws, [2.5, 97.5], axis=0)
+    return {
+        "all": dict(
+            zip(SCORES, pooled(counts, np.arange(len(house))).round(4).tolist(), strict=True)
+        ),
+        "house_ci95": {
+            name: [round(float(lo), 4), round(float(hi), 4)]
+            for name, lo, hi in zip(SCORES, low, high, strict=True)
+        },
+        "per_house": [
+            {
+                "house": int(h),
+                "frames": len(idx),
+                **dict(zip(SCORES, pooled(counts, idx).round(4).tolist(), strict=True)),
+                **{key: int(counts[key][idx].sum()) for key in COUNTS},
+            }
+            for h, idx in zip(houses, groups, strict=True)
+        ],
+    }
+
+
 def against_first(at_half: dict, at_best: dict, house: np.ndarray) -> dict:
     """The paired differences of every entry to the first, at vote >= 0.5 and at each one's
     best level (both dicts: name to ``frame_counts``, in the same order)."""

@@ -20,6 +20,8 @@ import json
 import time
 from pathlib import Path
 
+from predictor_paired import frame_counts, house_spread, shard_houses  # this script's folder
+
 STEPS = (3, 6, 10)
 THRESHOLDS = (0.25, 0.5, 0.75)
 K = 4
@@ -41,9 +43,11 @@ def score_set(
     seed: int,
     k: int = K,
     calibrated: bool = False,
+    house=None,
 ) -> dict:
     """Scores of one set at the choice; ``calibrated``: the threshold is on the probability
-    of the checkpoint's calibration, not on the raw vote."""
+    of the checkpoint's calibration, not on the raw vote; ``house`` (each frame's house):
+    also each house's scores and intervals over houses."""
     from scenesense_explore.mapping import UNKNOWN
     from scenesense_explore.predictor.config import VOXEL_SIZE_M
     from scenesense_explore.predictor.evaluation import predict_votes
@@ -71,6 +75,9 @@ def score_set(
         result["reliability"] = reliability(score, data.gt, data.local_map)
         result["called_free"] = called_free(score, data.gt, data.local_map, threshold)
     pred = score >= threshold
+    if house is not None:
+        counts = frame_counts(score, data.gt, data.local_map, threshold)
+        result["houses"] = house_spread(counts, house)
     return {
         **result,
         "seconds_per_frame": round(seconds, 4),
@@ -135,6 +142,17 @@ def table(name: str, result: dict) -> list[str]:
         lines.append(
             f"| {label} | " + " | ".join("-" if v is None else f"{v:.3f}" for v in values) + " |"
         )
+    if "houses" in result:
+        spread = result["houses"]["house_ci95"]
+        lines += [
+            "",
+            f"Intervals over the {len(result['houses']['per_house'])} houses (95 %, resampling "
+            "whole houses): "
+            + "; ".join(
+                f"{key.replace('_', ' ')} [{lo:.3f}, {hi:.3f}]" for key, (lo, hi) in spread.items()
+            )
+            + ".",
+        ]
     cal = result["calibration"]
     lines += [
         "",
@@ -235,7 +253,14 @@ def main() -> None:
     for name, folder in sets.items():
         data = load_eval_data(folder)
         result = score_set(
-            predictor, data, chosen["steps"], chosen["threshold"], args.seed, k, calibrated
+            predictor,
+            data,
+            chosen["steps"],
+            chosen["threshold"],
+            args.seed,
+            k,
+            calibrated,
+            house=shard_houses(folder),
         )
         result["data"] = str(folder)
         (args.out / f"{name}.json").write_text(json.dumps(result, indent=2))
