@@ -51,8 +51,10 @@ CONTEXT_FEATURES = (
     "vote_mean_33x33_layer",
 )
 DISTANCE_CLIP_M = 2.0  # distances beyond this read as this far
-HIDDEN = 32  # units of each of the MLP's two hidden layers
-FIT_VOXELS = 1_500_000  # unobserved voxels sampled for the fit
+# the MLP's width and fitting voxels, chosen on 24 validation houses (cross-fitted): 64 units
+# and 8 M voxels read better than 32 and 1.5 M (experiments/results/predictor_v5/capacity*)
+HIDDEN = 64  # units of each of the MLP's two hidden layers
+FIT_VOXELS = 8_000_000  # unobserved voxels sampled for the fit
 FIT_EPOCHS = 4
 FIT_BATCH = 8192
 FIT_LR = 3e-3
