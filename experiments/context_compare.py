@@ -19,18 +19,18 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).parent))
 
 from predictor_paired import frame_counts, paired_intervals
 from vote_context import (
+    cached_votes,
+    context_fit,
     cross_fit_parser,
     cross_fitted,
     plot,
     record_head,
     score_all,
-    validation_votes,
+    validation_frames,
 )
 
 
@@ -64,27 +64,6 @@ class Variant:
             raise SystemExit(f"--variant wants positive voxels and units: {text!r}")
         return cls(name, Path(parts[0]), voxels, hidden)
 
-    def fit(self, seed: int):
-        """A ``cross_fitted`` fit: this variant's context MLP, seeded by the fold."""
-        from scenesense_explore.predictor import ContextCalibration
-
-        def fit(vote, gt, local_map, fold: int):
-            return ContextCalibration.fit(
-                vote, gt, local_map, seed=seed + fold, voxels=self.voxels, hidden=self.hidden
-            )
-
-        return fit
-
-
-def load_cache(path: Path, shape: tuple) -> np.ndarray:
-    """The votes cached in ``path``, refused unless they cover these frames."""
-    if not path.is_file():
-        raise SystemExit(f"no votes at {path}: make them with vote_context.py --cache")
-    votes = np.load(path)["votes"]
-    if votes.shape != shape:
-        raise SystemExit(f"{path} holds votes of shape {votes.shape}, the frames are {shape}")
-    return votes
-
 
 def main() -> None:
     parser = cross_fit_parser(__doc__.splitlines()[0])
@@ -94,11 +73,14 @@ def main() -> None:
     names = [v.name for v in args.variant]
     if len(set(names)) != len(names):
         raise SystemExit(f"--variant names must differ, got {names}")
-    args.cache = args.variant[0].cache
-    data, house, _, unknown, band, held_out = validation_votes(args)
+    data, house, unknown, band, held_out = validation_frames(args)
     scores = {
         v.name: cross_fitted(
-            v.fit(args.seed), load_cache(v.cache, data.gt.shape), data, unknown, held_out
+            context_fit(args.seed, v.voxels, v.hidden),
+            cached_votes(v.cache, data.gt.shape),
+            data,
+            unknown,
+            held_out,
         )
         for v in args.variant
     }

@@ -123,19 +123,26 @@ def cross_fit_parser(description: str):
     return parser
 
 
+def cached_votes(path: Path, shape: tuple) -> np.ndarray:
+    """The votes cached in ``path``, refused unless they cover frames of ``shape``."""
+    if not path.is_file():
+        raise SystemExit(f"no votes at {path}: make them with vote_context.py --cache")
+    votes = np.load(path)["votes"]
+    if votes.shape != shape:
+        raise SystemExit(
+            f"{path} holds votes of shape {votes.shape}, the frames are {shape}: another "
+            "--stride or split made it"
+        )
+    return votes
+
+
 def load_votes(args, data) -> np.ndarray:
     """The checkpoint's votes on ``data``, from ``--cache`` when it holds them."""
     from scenesense_explore.predictor import Predictor
     from scenesense_explore.predictor.evaluation import predict_votes
 
     if args.cache and args.cache.is_file():
-        votes = np.load(args.cache)["votes"]
-        if votes.shape != data.gt.shape:
-            raise SystemExit(
-                f"{args.cache} holds votes of shape {votes.shape}, the frames are "
-                f"{data.gt.shape}: another --stride or split made it"
-            )
-        return votes
+        return cached_votes(args.cache, data.gt.shape)
     votes = predict_votes(Predictor.load(args.checkpoint), data, seed=args.seed)
     if args.cache:
         args.cache.parent.mkdir(parents=True, exist_ok=True)
@@ -143,9 +150,9 @@ def load_votes(args, data) -> np.ndarray:
     return votes
 
 
-def validation_votes(args) -> tuple:
-    """Every ``--stride``-th validation frame, its house, the votes, the unknown mask and the
-    band mask; the held-out frames of each of two folds of alternate houses."""
+def validation_frames(args) -> tuple:
+    """Every ``--stride``-th validation frame, its house, the unknown mask and the band mask;
+    the held-out frames of each of two folds of alternate houses."""
     from scenesense_explore.mapping import UNKNOWN
     from scenesense_explore.predictor import load_eval_data
     from scenesense_explore.predictor.evaluation import EvalData
@@ -154,13 +161,19 @@ def validation_votes(args) -> tuple:
     full = load_eval_data(args.val)
     data = EvalData(full.local_map[:: args.stride], full.gt[:: args.stride], None)
     house = shard_houses(args.val)[:: args.stride]
-    votes = load_votes(args, data)
     unknown = data.local_map == UNKNOWN
     band = np.zeros_like(unknown)
     band[..., BAND_LAYERS] = True
     houses = np.unique(house)
     held_out = [np.isin(house, houses[0::2]), np.isin(house, houses[1::2])]
-    return data, house, votes, unknown, band, held_out
+    return data, house, unknown, band, held_out
+
+
+def validation_votes(args) -> tuple:
+    """``validation_frames`` with the checkpoint's votes after the house:
+    (data, house, votes, unknown, band, held_out)."""
+    data, house, unknown, band, held_out = validation_frames(args)
+    return data, house, load_votes(args, data), unknown, band, held_out
 
 
 def cross_fitted(fit, vote: np.ndarray, data, unknown: np.ndarray, held_out: list) -> np.ndarray:
@@ -184,12 +197,18 @@ def record_head(args, house: np.ndarray) -> dict:
     }
 
 
-def context_fit(seed: int):
-    """A ``cross_fitted`` fit: the context MLP, seeded by the fold."""
+def context_fit(seed: int, voxels: int | None = None, hidden: int | None = None):
+    """A ``cross_fitted`` fit: the context MLP, seeded by the fold, with ``voxels`` fitting
+    voxels and ``hidden`` units (None: the shipped fit's)."""
     from scenesense_explore.predictor import ContextCalibration
+    from scenesense_explore.predictor.context import FIT_VOXELS, HIDDEN
+
+    voxels, hidden = voxels or FIT_VOXELS, hidden or HIDDEN
 
     def fit(vote: np.ndarray, gt: np.ndarray, local_map: np.ndarray, fold: int):
-        return ContextCalibration.fit(vote, gt, local_map, seed=seed + fold)
+        return ContextCalibration.fit(
+            vote, gt, local_map, seed=seed + fold, voxels=voxels, hidden=hidden
+        )
 
     return fit
 
