@@ -5,8 +5,9 @@ batch), and the calibration that turns that call's votes into the planner's prob
 The shipped model is timed end to end through ``Predictor.predict``, for one window and for
 the four windows the planner predicts per call (with its calibration, in alternation with the
 anchor) (the budget: at most 0.5 s on 2 threads), in
-its own number format and in both float32 and bfloat16 (a copy with bfloat16 weights,
-against autocast over the float32 weights as before, through the sampling loop alone); the
+its own number format and in both float32 and bfloat16 (through the sampling loop alone: the
+copy with bfloat16 weights run through frozen graphs, as ``Predictor`` runs it on the CPU,
+against the same copy run eagerly, and that against autocast over the float32 weights); the
 unconditional ``lean`` preset at 6 steps (the model shipped before ``lean-map``) is timed the
 same way beside it. The paper preset (conditional, DDPM, 30 steps, guidance 3: a batch of 2K
 per step) runs with random weights (latency does not depend on them) and is timed as its
@@ -68,8 +69,8 @@ def time_predict(
 
 def time_denoiser(predictor: Predictor, denoiser, precision: str, repeats: int) -> float:
     """Median seconds of the sampling loop alone on ``WINDOWS`` maps x K (after two
-    warm-up runs): the bfloat16 cast copy of ``Predictor.denoiser`` against autocast over the
-    float32 weights, the way bfloat16 ran before it."""
+    warm-up runs), through ``denoiser``: ``Predictor.denoiser``'s frozen bfloat16 copy, that
+    copy run eagerly, or autocast over the float32 weights, the way bfloat16 ran first."""
     maps = np.stack([local_map(i) for i in range(WINDOWS)])
     observed = torch.from_numpy(np.ascontiguousarray(to_model_layout(maps)))
     config = predictor.config
@@ -164,7 +165,9 @@ def main(repeats: int = 10) -> dict:
     # the same model in both number formats (the shipped config names one of them)
     windows_fp32_s = time_predict(lean, repeats, windows=WINDOWS, precision="float32")
     windows_bf16_s = time_predict(lean, repeats, windows=WINDOWS, precision="bfloat16")
-    cast_s = time_denoiser(lean, lean.denoiser("bfloat16"), "bfloat16", repeats)
+    frozen = lean.denoiser("bfloat16")
+    frozen_s = time_denoiser(lean, frozen, "bfloat16", repeats)
+    cast_s = time_denoiser(lean, frozen.denoiser, "bfloat16", repeats)
     autocast_s = time_denoiser(lean, lean.model, "bfloat16", repeats)
     # Also on one thread: when other processes share the two cores, torch's spinning worker
     # threads can slow small ops down by 10x or more, and one thread is then the robust choice.
@@ -186,6 +189,8 @@ def main(repeats: int = 10) -> dict:
         "four_windows_float32_s": round(windows_fp32_s, 3),
         "four_windows_bfloat16_s": round(windows_bf16_s, 3),
         "bfloat16_speedup": round(windows_fp32_s / windows_bf16_s, 2),
+        "four_windows_loop_bfloat16_frozen_s": round(frozen_s, 3),
+        "frozen_speedup": round(cast_s / frozen_s, 2),
         "four_windows_loop_bfloat16_cast_s": round(cast_s, 3),
         "four_windows_loop_bfloat16_autocast_s": round(autocast_s, 3),
         "cast_speedup_over_autocast": round(autocast_s / cast_s, 2),
@@ -217,6 +222,11 @@ def main(repeats: int = 10) -> dict:
         f"K = {K}: {before_windows_s:.3f} s); its calibration "
         f"({result['calibration']}) adds {calibration_s:.3f} s: "
         f"{result['four_windows_calibrated_ratio_to_lean_6_steps']}x the anchor"
+    )
+    print(
+        f"sampling loop, {WINDOWS} windows: bfloat16 weights through frozen graphs "
+        f"{frozen_s:.3f} s, the same copy eagerly {cast_s:.3f} s "
+        f"({result['frozen_speedup']}x), autocast over float32 {autocast_s:.3f} s"
     )
     print(f"lean + RGB-D conditioning (guidance {lean_cond.config.guidance}): {lean_cond_s:.3f} s")
     print(

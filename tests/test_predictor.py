@@ -526,6 +526,55 @@ def test_bfloat16_denoiser_is_a_cached_cast_copy_matching_autocast():
         predictor.denoiser("float16")
 
 
+@pytest.mark.parametrize("config", [TINY_MAP, TINY_COND], ids=["map-input", "conditional"])
+def test_frozen_denoiser_matches_the_eager_copy_and_keeps_a_graph_per_shape(config):
+    from scenesense_explore.predictor.frozen import MAX_GRAPHS, FrozenDenoiser
+
+    predictor = Predictor.from_config(config, seed=0, device="cpu")
+    frozen = predictor.denoiser("bfloat16")
+    assert isinstance(frozen, FrozenDenoiser) and frozen.graphs == 0
+    eager = frozen.denoiser
+    gen = torch.Generator().manual_seed(0)
+
+    def inputs(batch: int) -> tuple:
+        x = torch.randn(batch, 23, 40, 40, generator=gen).to(torch.bfloat16)
+        tokens = None
+        if config.conditional:
+            tokens = torch.randn(batch, 3, config.cross_attention_dim, generator=gen)
+            tokens = tokens.to(torch.bfloat16)
+        maps = None
+        if config.map_input:
+            observed = torch.from_numpy(to_model_layout(random_map(batch)).copy())[None]
+            maps = eager.map_channels(observed.repeat(batch, 1, 1, 1)).to(torch.bfloat16)
+        return x, torch.tensor(700), tokens, maps
+
+    with torch.inference_mode():
+        for batch in (2, 2, 3):
+            x, t, tokens, maps = inputs(batch)
+            got = frozen(x, t, tokens, map_channels=maps).float()
+            want = eager(x, t, tokens, map_channels=maps).float()
+            assert got.shape == want.shape
+            assert torch.allclose(got, want, atol=0.05, rtol=0.05)
+        assert frozen.graphs == 2  # batches 2 and 3; the second 2 reused its graph
+        for batch in range(4, 5 + MAX_GRAPHS):
+            x, t, tokens, maps = inputs(batch)
+            frozen(x, t, tokens, map_channels=maps)
+        assert frozen.graphs == MAX_GRAPHS
+
+
+def test_predictions_through_frozen_graphs_are_deterministic_and_honour_observations():
+    predictor = Predictor.from_config(replace(TINY_MAP, precision="bfloat16"), device="cpu")
+    local_map = random_map(5)
+    first = predictor.predict(local_map, k=3, seed=4)
+    assert_honours(local_map, first.vote, first.samples)
+    again = predictor.predict(local_map, k=3, seed=4)
+    assert (first.samples == again.samples).all()
+    eager = Predictor.from_config(replace(TINY_MAP, precision="bfloat16"), device="cpu")
+    eager._denoisers["bfloat16"] = eager.denoiser("bfloat16").denoiser  # the unfrozen copy
+    same_noise = eager.predict(local_map, k=3, seed=4)
+    assert (first.samples == same_noise.samples).mean() > 0.95
+
+
 def test_inference_defaults_change_after_training_but_not_the_architecture(tmp_path):
     from scenesense_explore.predictor.checkpoint import set_inference_defaults
 

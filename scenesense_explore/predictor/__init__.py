@@ -34,6 +34,7 @@ from scenesense_explore.predictor.evaluation import (
     evaluate_predictor,
     load_eval_data,
 )
+from scenesense_explore.predictor.frozen import FrozenDenoiser
 from scenesense_explore.predictor.model import OccupancyDenoiser, build_model
 from scenesense_explore.predictor.predict import DEFAULT_WEIGHTS, Prediction, Predictor
 from scenesense_explore.predictor.training import TrainResult, train
@@ -48,6 +49,7 @@ __all__ = [
     "CheckpointNotFoundError",
     "ContextCalibration",
     "DistanceCalibration",
+    "FrozenDenoiser",
     "NoiseScheduleConfig",
     "OccupancyDenoiser",
     "PointEncoderConfig",

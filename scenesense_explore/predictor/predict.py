@@ -23,6 +23,7 @@ from scenesense_explore.predictor.config import (
     PredictorConfig,
 )
 from scenesense_explore.predictor.encoder import subsample_points
+from scenesense_explore.predictor.frozen import FrozenDenoiser
 from scenesense_explore.predictor.model import (
     OccupancyDenoiser,
     build_model,
@@ -142,7 +143,7 @@ class Predictor:
             self.model.to(memory_format=torch.channels_last)
         self.config: PredictorConfig = model.config
         # the denoiser by number format; bfloat16 is a cast copy made on first use
-        self._denoisers: dict[str, OccupancyDenoiser] = {"float32": self.model}
+        self._denoisers: dict[str, OccupancyDenoiser | FrozenDenoiser] = {"float32": self.model}
         self.metadata = metadata or {}
         table = self.metadata.get(METADATA_KEY)
         # the vote -> probability table fitted on validation (`calibrate`), if the model has one
@@ -190,16 +191,18 @@ class Predictor:
         self.require_calibration()
         return self.calibration.apply(vote, observed)
 
-    def denoiser(self, precision: str | None = None) -> OccupancyDenoiser:
+    def denoiser(self, precision: str | None = None) -> OccupancyDenoiser | FrozenDenoiser:
         """The denoiser in a number format (default: the config's). bfloat16 is a copy whose
-        weights are cast once, which skips autocast's cast of every weight at every step
-        (``benchmarks/predictor.py``); it is made from ``model`` on first use, so change the
-        weights before predicting, not after."""
+        weights are cast once, which skips autocast's cast of every weight at every step, and
+        on the CPU it runs frozen graphs (:class:`FrozenDenoiser`; both measured in
+        ``benchmarks/predictor.py``). It is made from ``model`` on first use, so change the
+        weights before predicting, not after. float32 is ``model`` itself."""
         precision = precision or self.config.precision
         if precision not in PRECISIONS:
             raise ValueError(f"unknown precision {precision!r}; choose from {PRECISIONS}")
         if precision not in self._denoisers:
-            self._denoisers[precision] = copy.deepcopy(self.model).to(torch.bfloat16)
+            cast = copy.deepcopy(self.model).to(torch.bfloat16)
+            self._denoisers[precision] = FrozenDenoiser(cast) if self.device.type == "cpu" else cast
         return self._denoisers[precision]
 
     @property

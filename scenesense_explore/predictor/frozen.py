@@ -1,0 +1,96 @@
+"""A CPU inference copy of the denoiser that runs frozen TorchScript graphs.
+
+Freezing folds the weights into the graph as constants, and ``optimize_for_inference`` then
+prepacks the convolutions' weights for oneDNN and fuses their adds, so a step no longer reorders
+every weight (``benchmarks/predictor.py``: the shipped bfloat16 step about 14 % faster on this
+2-core CPU). ``torch.compile`` gives a little more but takes a minute to build; a graph here takes
+about 1.5 s, once per input shape. TorchScript is deprecated in favour of ``torch.compile`` but is
+what the pinned torch does quickly; its deprecation warnings are silenced around the build only.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections import OrderedDict
+
+import torch
+from torch import nn
+
+from scenesense_explore.predictor.model import OccupancyDenoiser
+
+MAX_GRAPHS = 4  # input shapes kept (the planner's call, an evaluation's batch and its last one)
+
+
+class _Call(nn.Module):
+    """The denoiser's forward with only the inputs one signature passes (tracing takes no None)."""
+
+    def __init__(self, denoiser: OccupancyDenoiser, has_tokens: bool, has_map: bool) -> None:
+        super().__init__()
+        self.denoiser = denoiser
+        self.has_tokens, self.has_map = has_tokens, has_map
+
+    def forward(self, sample: torch.Tensor, timestep: torch.Tensor, *extra: torch.Tensor):
+        rest = list(extra)
+        tokens = rest.pop(0) if self.has_tokens else None
+        map_channels = rest.pop(0) if self.has_map else None
+        return self.denoiser(sample, timestep, tokens, map_channels=map_channels)
+
+
+class FrozenDenoiser(nn.Module):
+    """``denoiser``'s inference, through a frozen graph per input signature (shape, dtype and
+    which inputs are given), built on first use. The weights are frozen into each graph when
+    it is built: change them before predicting, not after. Inference only (no gradients)."""
+
+    def __init__(self, denoiser: OccupancyDenoiser) -> None:
+        super().__init__()
+        self.denoiser = denoiser.eval()
+        self.config = denoiser.config
+        self._graphs: OrderedDict[tuple, torch.jit.ScriptModule] = OrderedDict()
+
+    def map_channels(self, observed: torch.Tensor) -> torch.Tensor:
+        return self.denoiser.map_channels(observed)
+
+    def null_tokens(self, batch: int, length: int = 1) -> torch.Tensor:
+        return self.denoiser.null_tokens(batch, length)
+
+    @property
+    def graphs(self) -> int:
+        """How many input signatures have a graph now."""
+        return len(self._graphs)
+
+    def forward(
+        self,
+        sample: torch.Tensor,
+        timestep: torch.Tensor,
+        tokens: torch.Tensor | None = None,
+        map_channels: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        timestep = torch.as_tensor(timestep, device=sample.device)
+        inputs = [t for t in (sample, timestep, tokens, map_channels) if t is not None]
+        key = (
+            tokens is not None,
+            map_channels is not None,
+            *((tuple(t.shape), t.dtype) for t in inputs),
+        )
+        graph = self._graphs.get(key)
+        if graph is None:
+            graph = self._build(inputs, tokens is not None, map_channels is not None)
+            self._graphs[key] = graph
+            if len(self._graphs) > MAX_GRAPHS:
+                self._graphs.popitem(last=False)
+        else:
+            self._graphs.move_to_end(key)
+        with torch.inference_mode():
+            return graph(*inputs)
+
+    def _build(
+        self, inputs: list[torch.Tensor], has_tokens: bool, has_map: bool
+    ) -> torch.jit.ScriptModule:
+        """Trace, freeze and optimise the forward for these inputs' signature."""
+        call = _Call(self.denoiser, has_tokens, has_map).eval()
+        with warnings.catch_warnings(), torch.inference_mode():
+            # the tracer's notes on Python branches (the shape is fixed per graph) and
+            # TorchScript's deprecation notices
+            warnings.simplefilter("ignore")
+            traced = torch.jit.trace(call, tuple(inputs), check_trace=False)
+            return torch.jit.optimize_for_inference(torch.jit.freeze(traced))
