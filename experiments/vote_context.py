@@ -11,7 +11,8 @@ threshold meets the issue's goal (false-free <= 0.15 and false-occupied <= 0.10)
     python experiments/vote_context.py --val runs/data/val --stride 2 \\
         --cache runs/vote_context/votes.npz --out experiments/results/predictor_v3/context
 
-``--cache`` keeps the votes, so a rerun skips the prediction.
+``--cache`` keeps the votes, so a rerun skips the prediction; ``--votes-only`` stops there
+(the votes ``context_compare.py`` compares).
 """
 
 from __future__ import annotations
@@ -217,9 +218,17 @@ def main() -> None:
     from scenesense_explore.predictor import DistanceCalibration, Predictor
     from scenesense_explore.predictor.context import CONTEXT_FEATURES
 
-    args = cross_fit_parser(__doc__.splitlines()[0]).parse_args()
+    parser = cross_fit_parser(__doc__.splitlines()[0])
+    parser.add_argument(
+        "--votes-only", action="store_true", help="write --cache and stop (for context_compare)"
+    )
+    args = parser.parse_args()
+    if args.votes_only and args.cache is None:
+        raise SystemExit("--votes-only writes the votes to --cache: name one")
     k = Predictor.load(args.checkpoint).config.samples
     data, house, votes, unknown, band, held_out = validation_votes(args)
+    if args.votes_only:
+        return
     folds = (data, unknown, held_out)
     context = cross_fitted(context_fit(args.seed), votes, *folds)
     by_distance = cross_fitted(
