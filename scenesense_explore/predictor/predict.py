@@ -291,6 +291,17 @@ class Predictor:
             return Prediction(vote=vote[0], samples=samples[0])
         return Prediction(vote=vote, samples=samples)
 
+    def warm_up(
+        self, windows: Sequence[int] = (1,), k: int | None = None, steps: int | None = None
+    ) -> None:
+        """Predict ``n`` all-unknown windows once for each ``n`` in ``windows`` (with ``k``
+        and ``steps`` as the calls to come will use them), so that the frozen graphs of those
+        batch shapes are built (about 2 s each on the CPU) before the first call that is timed."""
+        for n in windows:
+            if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+                raise ValueError(f"window counts must be integers >= 1, got {n!r}")
+            self.predict(np.full((int(n), *GRID_SHAPE), UNKNOWN, np.int8), k=k, steps=steps, seed=0)
+
     def predict_at(
         self,
         occ_map: OccupancyMap,

@@ -11,10 +11,11 @@ robot keeps following its path, and is then fused into the ``PredictedLayer``.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -22,6 +23,9 @@ from scenesense_explore.houses.groundtruth import GroundTruth
 from scenesense_explore.mapping import UNKNOWN, OccupancyMap, PredictedLayer
 from scenesense_explore.mapping.completion import heuristic
 from scenesense_explore.runners.latency import LatencyModel
+
+if TYPE_CHECKING:
+    from scenesense_explore.predictor import Predictor
 
 SOURCES = ("scenesense", "oracle", "oracle-map", "heuristic")
 GROUND_TRUTH_SOURCES = ("oracle", "oracle-map")  # built anew for each house
@@ -97,8 +101,38 @@ def window_keys(occ_map: OccupancyMap, centers: np.ndarray) -> np.ndarray:
     return np.array([occ_map.crop_first_key(c[:2], WINDOW_SHAPE) for c in centers], np.int64)
 
 
+@functools.lru_cache(maxsize=4)
+def _warmed_predictor(
+    checkpoint: str | None, version: str, windows: int, k: int | None, steps: int | None
+) -> Predictor:
+    from scenesense_explore.predictor import Predictor
+
+    predictor = Predictor.load(checkpoint)
+    predictor.warm_up(range(1, windows + 1), k=k, steps=steps)
+    return predictor
+
+
+def shared_predictor(
+    checkpoint: str | None, windows: int = 1, k: int | None = None, steps: int | None = None
+) -> Predictor:
+    """The process's predictor of ``checkpoint`` (None: the shipped one), loaded once per
+    version of its files and warmed up for calls of 1 to ``windows`` windows: the episodes of
+    a sweep worker neither reload it nor pay for building its frozen graphs inside a measured
+    latency. Predictions depend only on their inputs and seed, so sharing it changes none."""
+    return _warmed_predictor(checkpoint, predictor_version(checkpoint), windows, k, steps)
+
+
+def predictor_version(checkpoint: str | None) -> str:
+    """The fingerprint of a checkpoint directory (None: the shipped one)."""
+    from scenesense_explore.predictor import DEFAULT_WEIGHTS
+    from scenesense_explore.predictor.checkpoint import fingerprint
+
+    return fingerprint(checkpoint or DEFAULT_WEIGHTS)
+
+
 class DiffusionSource:
-    """The SceneSense-style diffusion predictor, K samples per window in one batch."""
+    """The SceneSense-style diffusion predictor, K samples per window in one batch, for calls
+    of up to ``windows`` windows."""
 
     def __init__(
         self,
@@ -106,10 +140,9 @@ class DiffusionSource:
         steps: int | None = None,
         checkpoint: str | None = None,
         calibrated: bool = True,
+        windows: int = 1,
     ):
-        from scenesense_explore.predictor import Predictor
-
-        self.predictor = Predictor.load(checkpoint)
+        self.predictor = shared_predictor(checkpoint, windows, k, steps)
         self.k, self.steps, self.calibrated = k, steps, calibrated
 
     def predict_windows(self, occ_map: OccupancyMap, centers: np.ndarray, seed: int) -> WindowVotes:
@@ -175,10 +208,7 @@ def predictor_fingerprint(config: PredictionConfig | None) -> str | None:
     model), so that results made with other weights can be told apart."""
     if config is None or config.source != "scenesense":
         return None
-    from scenesense_explore.predictor import DEFAULT_WEIGHTS
-    from scenesense_explore.predictor.checkpoint import fingerprint
-
-    return fingerprint(config.checkpoint or DEFAULT_WEIGHTS)
+    return predictor_version(config.checkpoint)
 
 
 def make_source(config: PredictionConfig, ground_truth: GroundTruth) -> PredictionSource:
@@ -188,7 +218,9 @@ def make_source(config: PredictionConfig, ground_truth: GroundTruth) -> Predicti
         return OracleMapSource(ground_truth)
     if config.source == "heuristic":
         return HeuristicSource()
-    return DiffusionSource(config.k, config.steps, config.checkpoint, config.calibrated)
+    return DiffusionSource(
+        config.k, config.steps, config.checkpoint, config.calibrated, config.windows
+    )
 
 
 @dataclass
