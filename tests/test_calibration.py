@@ -64,23 +64,16 @@ def test_bad_tables_are_refused():
 
 
 @pytest.mark.parametrize("kind", ["levels", "distance", "context"])
-def test_calibrate_checkpoint_stores_the_table_and_the_planner_reads_it(tmp_path, kind):
+def test_calibrate_checkpoint_stores_the_table_and_the_planner_reads_it(
+    tmp_path, kind, tiny_checkpoint
+):
     import torch
 
     from scenesense_explore.cli import main
-    from scenesense_explore.predictor import Predictor, save_checkpoint, write_shard
-    from scenesense_explore.predictor.config import PredictorConfig, UNetConfig
-    from scenesense_explore.predictor.model import build_model
+    from scenesense_explore.predictor import Predictor, write_shard
 
     torch.set_num_threads(1)
-    config = PredictorConfig(
-        name="tiny",
-        unet=UNetConfig((8, 16), (False, True), 1, attention_head_dim=8, norm_num_groups=4),
-        sampler="ddpm",
-        steps=2,
-        guidance=1.0,
-    )
-    ckpt = save_checkpoint(tmp_path / "ck", build_model(config, seed=0), config)
+    ckpt = tiny_checkpoint()
     rng = np.random.default_rng(0)
     gt = rng.random((4, 40, 40, 23)) < 0.3
     local_map = np.where(rng.random(gt.shape) < 0.5, gt.astype(np.int8), -1).astype(np.int8)

@@ -416,24 +416,15 @@ def test_a_frontier_onto_a_small_predicted_pocket_ranks_lower():
         make_method("oracle", settings={"dead_end_m2": -1.0})
 
 
-def test_a_sweep_worker_shares_one_warmed_predictor_per_checkpoint_version(tmp_path):
+def test_a_sweep_worker_shares_one_warmed_predictor_per_checkpoint_version(tiny_checkpoint):
     import torch
 
-    from scenesense_explore.predictor import FrozenDenoiser, save_checkpoint
+    from scenesense_explore.predictor import FrozenDenoiser
     from scenesense_explore.predictor.checkpoint import update_metadata
-    from scenesense_explore.predictor.config import PredictorConfig, UNetConfig
-    from scenesense_explore.predictor.model import build_model
     from scenesense_explore.runners.prediction import DiffusionSource, shared_predictor
 
     torch.set_num_threads(1)
-    config = PredictorConfig(
-        name="tiny",
-        unet=UNetConfig((8, 16), (False, True), 1, attention_head_dim=8, norm_num_groups=4),
-        sampler="ddpm",
-        steps=2,
-        precision="bfloat16",
-    )
-    ckpt = str(save_checkpoint(tmp_path / "ck", build_model(config, seed=0), config))
+    ckpt = str(tiny_checkpoint("bfloat16"))
     first = DiffusionSource(2, None, ckpt, windows=3)
     frozen = first.predictor.denoiser()
     # warmed up: a graph for each batch of 1, 2 and 3 windows x 2 samples, built before use
