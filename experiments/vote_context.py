@@ -225,10 +225,10 @@ def main() -> None:
     args = parser.parse_args()
     if args.votes_only and args.cache is None:
         raise SystemExit("--votes-only writes the votes to --cache: name one")
-    k = Predictor.load(args.checkpoint).config.samples
     data, house, votes, unknown, band, held_out = validation_votes(args)
     if args.votes_only:
         return
+    k = Predictor.load(args.checkpoint).config.samples
     folds = (data, unknown, held_out)
     context = cross_fitted(context_fit(args.seed), votes, *folds)
     by_distance = cross_fitted(

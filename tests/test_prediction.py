@@ -438,6 +438,7 @@ def test_a_sweep_worker_shares_one_warmed_predictor_per_checkpoint_version(tiny_
     update_metadata(ckpt, note="rewritten")
     again = shared_predictor(ckpt, windows=3, k=2)
     assert again is not first.predictor
+    assert shared_predictor(ckpt, windows=1, k=2) is again  # one load per version
     np.testing.assert_array_equal(
         DiffusionSource(2, None, ckpt, windows=3).predict_windows(occ, centers, seed=5).vote,
         votes.vote,

@@ -18,7 +18,7 @@ from torch import nn
 
 from scenesense_explore.predictor.model import OccupancyDenoiser
 
-MAX_GRAPHS = 4  # input shapes kept (the planner's call, an evaluation's batch and its last one)
+MAX_GRAPHS = 4  # input shapes kept (the planner's calls of 1-3 windows and one more)
 
 
 class _Call(nn.Module):

@@ -142,7 +142,8 @@ class Predictor:
             # oneDNN convolutions prefer NHWC (measured: a few per cent per lean prediction).
             self.model.to(memory_format=torch.channels_last)
         self.config: PredictorConfig = model.config
-        # the denoiser by number format; bfloat16 is a cast copy made on first use
+        # the denoiser by number format; bfloat16 is a cast (and on the CPU frozen) copy made
+        # on first use
         self._denoisers: dict[str, OccupancyDenoiser | FrozenDenoiser] = {"float32": self.model}
         self.metadata = metadata or {}
         table = self.metadata.get(METADATA_KEY)
@@ -295,8 +296,9 @@ class Predictor:
         self, windows: Sequence[int] = (1,), k: int | None = None, steps: int | None = None
     ) -> None:
         """Predict ``n`` all-unknown windows once for each ``n`` in ``windows`` (with ``k``
-        and ``steps`` as the calls to come will use them), so that the frozen graphs of those
-        batch shapes are built (about 2 s each on the CPU) before the first call that is timed."""
+        and ``steps`` as the calls to come will use them), so that what a batch shape builds on
+        first use (a frozen graph, about 2 s on the CPU; oneDNN's kernels otherwise) is built
+        before the first call that is timed."""
         for n in windows:
             if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
                 raise ValueError(f"window counts must be integers >= 1, got {n!r}")

@@ -101,13 +101,18 @@ def window_keys(occ_map: OccupancyMap, centers: np.ndarray) -> np.ndarray:
     return np.array([occ_map.crop_first_key(c[:2], WINDOW_SHAPE) for c in centers], np.int64)
 
 
-@functools.lru_cache(maxsize=4)
+@functools.lru_cache(maxsize=2)
+def _loaded_predictor(checkpoint: str | None, version: str) -> Predictor:
+    from scenesense_explore.predictor import Predictor
+
+    return Predictor.load(checkpoint)
+
+
+@functools.lru_cache(maxsize=8)
 def _warmed_predictor(
     checkpoint: str | None, version: str, windows: int, k: int | None, steps: int | None
 ) -> Predictor:
-    from scenesense_explore.predictor import Predictor
-
-    predictor = Predictor.load(checkpoint)
+    predictor = _loaded_predictor(checkpoint, version)
     predictor.warm_up(range(1, windows + 1), k=k, steps=steps)
     return predictor
 
@@ -116,9 +121,10 @@ def shared_predictor(
     checkpoint: str | None, windows: int = 1, k: int | None = None, steps: int | None = None
 ) -> Predictor:
     """The process's predictor of ``checkpoint`` (None: the shipped one), loaded once per
-    version of its files and warmed up for calls of 1 to ``windows`` windows: the episodes of
-    a sweep worker neither reload it nor pay for building its frozen graphs inside a measured
-    latency. Predictions depend only on their inputs and seed, so sharing it changes none."""
+    version of its files (whatever the calls) and warmed up once for calls of 1 to ``windows``
+    windows of ``k`` samples and ``steps``: the episodes of a sweep worker neither reload it
+    nor pay for building its frozen graphs inside a measured latency. Predictions depend only
+    on their inputs and seed, so sharing it changes none."""
     return _warmed_predictor(checkpoint, predictor_version(checkpoint), windows, k, steps)
 
 
