@@ -1,6 +1,6 @@
 """Draw where prediction stops paying: scenesense's time to 90 % and stop time, as paired
 ratios to optimistic with 95 % bootstrap intervals, against the prediction latency and
-against the number of samples K (issue 12). Reads the sweeps of
+against the number of samples K. Reads the sweeps of
 ``experiments/prediction_latency.toml`` and ``experiments/prediction_samples.toml``:
 
     python experiments/prediction_curves.py experiments/results/prediction_latency \

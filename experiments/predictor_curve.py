@@ -26,7 +26,7 @@ COLUMNS = (
     ("band.false_occupied", "band false-occupied"),
     ("vote0_occupied", "band: occupied share at vote 0"),
 )
-GOALS = {  # issue 15
+GOALS = {  # the predictor's quality goals
     "f1_unobserved": 0.75,
     "band.false_free": GOAL_FALSE_FREE,
     "band.false_occupied": GOAL_FALSE_OCCUPIED,

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 THRESHOLD = 0.5
-GOAL_FALSE_FREE, GOAL_FALSE_OCCUPIED = 0.15, 0.10  # issue 15's band goal, at one threshold
+GOAL_FALSE_FREE, GOAL_FALSE_OCCUPIED = 0.15, 0.10  # the band goal, at one threshold
 RESAMPLES = 2000
 COUNTS = ("tp", "fp", "fn", "band_tp", "band_fp", "band_fn", "band_tn")
 # what pooled() returns; the last is the share truly occupied of the band's voxels called free
