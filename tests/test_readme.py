@@ -1,18 +1,40 @@
-"""Every Python example in the README runs as written."""
+"""Every Python example in the README and in docs/ runs as written."""
 
 import re
 from pathlib import Path
 
 import pytest
 
-README = Path(__file__).parents[1] / "README.md"
-BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+ROOT = Path(__file__).parents[1]
+README = ROOT / "README.md"
+PAGES = [README, *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def python_blocks(path: Path) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
+
+
+BLOCKS = [
+    (f"{page.relative_to(ROOT)} example {i}", block)
+    for page in PAGES
+    for i, block in enumerate(python_blocks(page))
+]
 
 
 def test_readme_has_examples():
-    assert len(BLOCKS) >= 3
+    assert len(python_blocks(README)) >= 3
 
 
-@pytest.mark.parametrize("index", range(len(BLOCKS)))
-def test_readme_example_runs(index):
-    exec(compile(BLOCKS[index], f"README example {index}", "exec"), {})
+def test_doc_links_resolve():
+    """Every relative link of the README and docs/ names a file that exists."""
+    missing = []
+    for page in PAGES:
+        for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", page.read_text()):
+            if "://" not in target and not (page.parent / target).exists():
+                missing.append(f"{page.relative_to(ROOT)}: {target}")
+    assert not missing
+
+
+@pytest.mark.parametrize("name, block", BLOCKS, ids=[name for name, _ in BLOCKS])
+def test_readme_example_runs(name, block):
+    exec(compile(block, name, "exec"), {})
