@@ -10,8 +10,11 @@ what the pinned torch does quickly; its deprecation warnings are silenced around
 
 from __future__ import annotations
 
+import copy
+import io
 import warnings
 from collections import OrderedDict
+from typing import Any
 
 import torch
 from torch import nn
@@ -94,3 +97,88 @@ class FrozenDenoiser(nn.Module):
             warnings.simplefilter("ignore")
             traced = torch.jit.trace(call, tuple(inputs), check_trace=False)
             return torch.jit.optimize_for_inference(torch.jit.freeze(traced))
+
+
+class OnnxDenoiser(nn.Module):
+    """``denoiser``'s float32 inference through ONNX Runtime (CPUExecutionProvider), one
+    exported graph and session per input signature, built on first use (about 2 s each).
+
+    Measured beside the frozen graphs by ``benchmarks/predictor.py --compare-paths``; the
+    predictor does not pick it (it was not faster on the host it was measured on). ONNX
+    Runtime picks its kernels from the CPU alone: ``ONEDNN_MAX_CPU_ISA``,
+    ``MKL_ENABLE_INSTRUCTIONS`` and ``ATEN_CPU_CAPABILITY`` do not restrict it. Needs the
+    ``onnx`` extra (onnxruntime and onnx). ``threads``: intra-op threads (default: torch's).
+    """
+
+    def __init__(self, denoiser: OccupancyDenoiser, threads: int | None = None) -> None:
+        super().__init__()
+        import onnxruntime  # the optional extra, imported only when this path is asked for
+
+        self._ort = onnxruntime
+        # a float32 copy in NCHW, so that what is exported is the float32 network
+        self.denoiser = copy.deepcopy(denoiser).float().to(memory_format=torch.contiguous_format)
+        self.denoiser.eval().requires_grad_(False)
+        self.config = denoiser.config
+        self.threads = threads or torch.get_num_threads()
+        self._sessions: OrderedDict[tuple, Any] = OrderedDict()
+
+    def map_channels(self, observed: torch.Tensor) -> torch.Tensor:
+        return self.denoiser.map_channels(observed)
+
+    def null_tokens(self, batch: int, length: int = 1) -> torch.Tensor:
+        return self.denoiser.null_tokens(batch, length)
+
+    @property
+    def graphs(self) -> int:
+        """How many input signatures have a session now."""
+        return len(self._sessions)
+
+    def forward(
+        self,
+        sample: torch.Tensor,
+        timestep: torch.Tensor,
+        tokens: torch.Tensor | None = None,
+        map_channels: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        timestep = torch.as_tensor(timestep, dtype=torch.int64)
+        inputs = [
+            t.float().contiguous() if t.is_floating_point() else t.contiguous()
+            for t in (sample, timestep, tokens, map_channels)
+            if t is not None
+        ]
+        key = (tokens is not None, map_channels is not None, *(tuple(t.shape) for t in inputs))
+        session = self._sessions.get(key)
+        if session is None:
+            session = self._build(inputs, tokens is not None, map_channels is not None)
+            self._sessions[key] = session
+            if len(self._sessions) > MAX_GRAPHS:
+                self._sessions.popitem(last=False)
+        else:
+            self._sessions.move_to_end(key)
+        names = [i.name for i in session.get_inputs()]
+        feed = {n: t.numpy() for n, t in zip(names, inputs, strict=True)}
+        return torch.from_numpy(session.run(None, feed)[0])
+
+    def _build(self, inputs: list[torch.Tensor], has_tokens: bool, has_map: bool) -> Any:
+        """Export the forward for these inputs' signature and open a session on it."""
+        call = _Call(self.denoiser, has_tokens, has_map).eval()
+        names = ["sample", "timestep"] + ["tokens"] * has_tokens + ["map_channels"] * has_map
+        buffer = io.BytesIO()
+        with warnings.catch_warnings(), torch.inference_mode():
+            warnings.simplefilter("ignore")  # the tracer's notes, as for the frozen graphs
+            torch.onnx.export(
+                call,
+                tuple(inputs),
+                buffer,
+                input_names=names,
+                output_names=["noise"],
+                opset_version=17,
+                dynamo=False,
+            )
+        options = self._ort.SessionOptions()
+        options.intra_op_num_threads = self.threads
+        options.inter_op_num_threads = 1
+        options.graph_optimization_level = self._ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        return self._ort.InferenceSession(
+            buffer.getvalue(), options, providers=["CPUExecutionProvider"]
+        )

@@ -24,6 +24,7 @@ from scenesense_explore.predictor.config import (
 )
 from scenesense_explore.predictor.encoder import subsample_points
 from scenesense_explore.predictor.frozen import FrozenDenoiser
+from scenesense_explore.predictor.hardware import CpuFacts, cpu_facts
 from scenesense_explore.predictor.model import (
     OccupancyDenoiser,
     build_model,
@@ -35,6 +36,13 @@ from scenesense_explore.predictor.model import (
 from scenesense_explore.predictor.sampling import sample_occupancy
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights"
+# How a denoiser runs: "frozen" TorchScript graphs (CPU only) or "eager" PyTorch modules.
+EXECUTIONS: tuple[str, ...] = ("frozen", "eager")
+# The path each number format takes on the CPU unless told otherwise. bfloat16: frozen graphs
+# (1.04-1.36x its eager copy, `benchmarks/predictor.py`). float32: eager, because its frozen
+# graphs measured slower, natively and under the AVX2 restriction
+# (`benchmarks/predictor.py --compare-paths`).
+CPU_EXECUTION: dict[str, str] = {"bfloat16": "frozen", "float32": "eager"}
 
 PointsInput = np.ndarray | Sequence[np.ndarray | None] | None
 
@@ -127,6 +135,25 @@ def check_points(points: np.ndarray, what: str = "rgbd") -> np.ndarray:
     return points
 
 
+def choose_precision(
+    configured: str,
+    device: torch.device,
+    hardware: CpuFacts | None = None,
+    requested: str | None = None,
+) -> str:
+    """The number format a predictor runs by default: ``requested`` when given; else the
+    config's, except that bfloat16 becomes float32 on a CPU that does not compute it natively
+    (``hardware.bfloat16_native``: emulated bfloat16 is slower than float32 there). A float32
+    config stays float32 everywhere: its calibration was fitted on float32 votes."""
+    chosen = requested or configured
+    if chosen not in PRECISIONS:
+        raise ValueError(f"unknown precision {chosen!r}; choose from {PRECISIONS}")
+    emulated = device.type == "cpu" and not (hardware or cpu_facts()).bfloat16_native
+    if requested is None and chosen == "bfloat16" and emulated:
+        return "float32"
+    return chosen
+
+
 class Predictor:
     """A loaded denoiser that completes local occupancy maps by inpainting."""
 
@@ -135,26 +162,71 @@ class Predictor:
         model: OccupancyDenoiser,
         metadata: dict[str, Any] | None = None,
         device: str | torch.device | None = None,
+        precision: str | None = None,
+        execution: str | None = None,
     ) -> None:
+        """``precision``: the number format of calls that name none (default: the config's,
+        lowered to float32 on a CPU where bfloat16 is not native, see :func:`choose_precision`);
+        ``execution``: "frozen" or "eager" (default: :data:`CPU_EXECUTION` on the CPU, eager
+        elsewhere). A ``precision`` passed to a call still wins over both defaults."""
         self.device = pick_device(device)
         self.model = model.to(self.device).eval()
         if self.device.type == "cpu":
             # oneDNN convolutions prefer NHWC (measured: a few per cent per lean prediction).
             self.model.to(memory_format=torch.channels_last)
         self.config: PredictorConfig = model.config
-        # the denoiser by number format; bfloat16 is a cast (and on the CPU frozen) copy made
-        # on first use
-        self._denoisers: dict[str, OccupancyDenoiser | FrozenDenoiser] = {"float32": self.model}
+        if execution is not None and execution not in EXECUTIONS:
+            raise ValueError(f"unknown execution {execution!r}; choose from {EXECUTIONS}")
+        if execution == "frozen" and self.device.type != "cpu":
+            raise ValueError("frozen graphs run on the CPU only")
+        self._execution = execution
+        # the CPU's facts (None off the CPU), read once: they decide the default number format
+        self.hardware: CpuFacts | None = cpu_facts() if self.device.type == "cpu" else None
+        self.precision = choose_precision(
+            self.config.precision, self.device, self.hardware, requested=precision
+        )
+        # the denoiser by number format: float32 is ``model`` itself unless it runs frozen;
+        # bfloat16 is a cast (and on the CPU by default frozen) copy made on first use
+        self._denoisers: dict[str, OccupancyDenoiser | FrozenDenoiser] = {}
         self.metadata = metadata or {}
         table = self.metadata.get(METADATA_KEY)
         # the vote -> probability table fitted on validation (`calibrate`), if the model has one
         self.calibration = None if table is None else calibration_from_dict(table)
 
+    def execution_of(self, precision: str | None = None) -> str:
+        """How a number format runs here: "frozen" or "eager"."""
+        precision = self._precision(precision)
+        if self.device.type != "cpu":
+            return "eager"
+        return self._execution or CPU_EXECUTION[precision]
+
+    @property
+    def execution(self) -> str:
+        """What a call that names no number format runs, in a few words, for benchmarks and
+        logs: e.g. "bfloat16 frozen graphs (AVX-512 BF16)", "float32 eager (AVX2; bfloat16
+        not native)", "float32 eager (cuda)"."""
+        how = {"frozen": "frozen graphs", "eager": "eager"}[self.execution_of()]
+        if self.hardware is None:
+            return f"{self.precision} {how} ({self.device.type})"
+        isa = self.hardware.bfloat16_isa
+        if self.precision == "bfloat16":
+            why = isa or f"{self.hardware.vector_isa}; bfloat16 emulated, as asked"
+        elif isa is None:
+            why = f"{self.hardware.vector_isa}; bfloat16 not native"
+        else:
+            why = f"{self.hardware.vector_isa}; {isa} unused"
+        return f"{self.precision} {how} ({why})"
+
     @classmethod
     def load(
-        cls, path: str | Path | None = None, device: str | torch.device | None = None
+        cls,
+        path: str | Path | None = None,
+        device: str | torch.device | None = None,
+        precision: str | None = None,
+        execution: str | None = None,
     ) -> Predictor:
-        """Load a checkpoint directory; ``None`` means the default shipped in the package."""
+        """Load a checkpoint directory; ``None`` means the default shipped in the package.
+        ``precision`` and ``execution`` as for the constructor."""
         if path is None:
             if not (DEFAULT_WEIGHTS / "config.json").is_file():
                 raise FileNotFoundError(
@@ -165,14 +237,20 @@ class Predictor:
                 )
             path = DEFAULT_WEIGHTS
         model, _, metadata = load_checkpoint(path)
-        return cls(model, metadata, device)
+        return cls(model, metadata, device, precision=precision, execution=execution)
 
     @classmethod
     def from_config(
-        cls, config: PredictorConfig, seed: int = 0, device: str | torch.device | None = None
+        cls,
+        config: PredictorConfig,
+        seed: int = 0,
+        device: str | torch.device | None = None,
+        precision: str | None = None,
+        execution: str | None = None,
     ) -> Predictor:
         """An untrained predictor with seeded random weights (for timing and tests)."""
-        return cls(build_model(config, seed=seed), {"untrained": True}, device)
+        model = build_model(config, seed=seed)
+        return cls(model, {"untrained": True}, device, precision=precision, execution=execution)
 
     def probability(self, vote: np.ndarray, observed: np.ndarray) -> np.ndarray:
         """Occupancy probability of the voxels of a vote: the unobserved ones through the
@@ -192,18 +270,28 @@ class Predictor:
         self.require_calibration()
         return self.calibration.apply(vote, observed)
 
-    def denoiser(self, precision: str | None = None) -> OccupancyDenoiser | FrozenDenoiser:
-        """The denoiser in a number format (default: the config's). bfloat16 is a copy whose
-        weights are cast once, which skips autocast's cast of every weight at every step, and
-        on the CPU it runs frozen graphs (:class:`FrozenDenoiser`; both measured in
-        ``benchmarks/predictor.py``). It is made from ``model`` on first use, so change the
-        weights before predicting, not after. float32 is ``model`` itself."""
-        precision = precision or self.config.precision
+    def _precision(self, precision: str | None) -> str:
+        precision = precision or self.precision
         if precision not in PRECISIONS:
             raise ValueError(f"unknown precision {precision!r}; choose from {PRECISIONS}")
+        return precision
+
+    def denoiser(self, precision: str | None = None) -> OccupancyDenoiser | FrozenDenoiser:
+        """The denoiser in a number format (default: :attr:`precision`). bfloat16 is a copy
+        whose weights are cast once, which skips autocast's cast of every weight at every step.
+        On the CPU a format runs frozen graphs (:class:`FrozenDenoiser`) where
+        :meth:`execution_of` says so (bfloat16 by default; both measured in
+        ``benchmarks/predictor.py``). Copies are made from ``model`` on first use, so change the
+        weights before predicting, not after. Eager float32 is ``model`` itself."""
+        precision = self._precision(precision)
         if precision not in self._denoisers:
-            cast = copy.deepcopy(self.model).to(torch.bfloat16)
-            self._denoisers[precision] = FrozenDenoiser(cast) if self.device.type == "cpu" else cast
+            base = self.model
+            if precision == "bfloat16":
+                base = copy.deepcopy(self.model).to(torch.bfloat16)
+            if self.execution_of(precision) == "frozen":
+                self._denoisers[precision] = FrozenDenoiser(base)
+            else:
+                self._denoisers[precision] = base
         return self._denoisers[precision]
 
     @property
@@ -257,7 +345,8 @@ class Predictor:
         an (N, P, 6) array or a list of N clouds (``None`` or empty rows: no conditioning).
         ``steps``/``guidance``/``sampler`` default to the checkpoint's config. ``seed`` makes the
         result deterministic. ``inpaint=False`` exists only for the paper's ablation.
-        ``precision``: the denoiser's number format (default: the config's, see PRECISIONS).
+        ``precision``: the denoiser's number format (default: :attr:`precision`, the config's
+        unless this CPU lacks native bfloat16; see PRECISIONS).
         """
         maps, single = check_local_maps(local_map)
         k = self.config.samples if k is None else k
@@ -276,9 +365,11 @@ class Predictor:
         tokens = None
         if clouds is not None and guidance > 0 and any(c is not None and len(c) for c in clouds):
             tokens = self._encode(clouds, seed, generator).repeat_interleave(k, dim=0)
+        precision = self._precision(precision)
         x = sample_occupancy(
             self.denoiser(precision),
             observed,
+            precision=precision,
             sampler=sampler,
             steps=steps,
             generator=generator,
