@@ -5,10 +5,120 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import get_args
+from typing import Any, get_args
+
+# ---------------------------------------------------------------------- argument types
+# argparse ``type=`` functions: a bad value exits with code 2 and one line that names the
+# option, what it allows and what it got, before anything is loaded or run.
+
+
+def _number(
+    parse: Callable[[str], Any], text: str, allowed: str, ok: Callable[[Any], bool] | None = None
+) -> Any:
+    """``text`` parsed as an int or a finite float that ``ok`` accepts, or an argparse error
+    that says what is ``allowed``."""
+    try:
+        value = parse(text)
+    except ValueError:
+        value = None
+    if value is None or not math.isfinite(value) or (ok is not None and not ok(value)):
+        raise argparse.ArgumentTypeError(f"must be {allowed}, got {text!r}")
+    return value
+
+
+def finite_float(text: str) -> float:
+    """Any finite number (coordinates, angles)."""
+    return _number(float, text, "a finite number")
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0 (durations, periods, scales, sizes, learning rates)."""
+    return _number(float, text, "a finite number > 0", lambda v: v > 0)
+
+
+def non_negative_float(text: str) -> float:
+    """A finite number >= 0 (latencies, margins, weights)."""
+    return _number(float, text, "a finite number >= 0", lambda v: v >= 0)
+
+
+def unit_interval(text: str) -> float:
+    """A number in [0, 1] (vote thresholds, weights that are shares)."""
+    return _number(float, text, "a number in [0, 1]", lambda v: 0 <= v <= 1)
+
+
+def fraction(text: str) -> float:
+    """A number in (0, 1] (coverage targets)."""
+    return _number(float, text, "a number in (0, 1]", lambda v: 0 < v <= 1)
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1 (counts, workers, steps, iterations, samples, pixels)."""
+    return _number(int, text, "an integer >= 1", lambda v: v >= 1)
+
+
+def non_negative_int(text: str) -> int:
+    """An integer >= 0 (seeds, warm-up steps)."""
+    return _number(int, text, "an integer >= 0", lambda v: v >= 0)
+
+
+def _house_formats() -> str:
+    from scenesense_explore.houses import MESH_FORMATS, PLAN_FORMATS
+
+    return "/".join(MESH_FORMATS + PLAN_FORMATS)
+
+
+def house_file(text: str) -> str:
+    """A path to a house mesh or floor plan, known by its suffix (whether the file exists
+    is checked when it is loaded, with the loader's own message)."""
+    from scenesense_explore.houses import MESH_FORMATS, PLAN_FORMATS
+
+    if Path(text).suffix.lower() not in MESH_FORMATS + PLAN_FORMATS:
+        raise argparse.ArgumentTypeError(
+            f"must be a path to a {_house_formats()} file, got {text!r}"
+        )
+    return text
+
+
+def house_spec(text: str) -> int | str:
+    """A procedural house seed (an integer >= 0) or a path to a mesh or floor plan."""
+    try:
+        seed = int(text)
+    except ValueError:
+        seed = None
+    if seed is not None:
+        if seed < 0:
+            raise argparse.ArgumentTypeError(
+                f"house seed must be >= 0, got {text} (a house is a seed >= 0 or a path to a "
+                f"{_house_formats()} file)"
+            )
+        return seed
+    try:
+        return house_file(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"must be a house seed >= 0 or a path to a {_house_formats()} file, got {text!r}"
+        ) from None
+
+
+def _floor_plan_value(name: str, parse: Callable[[str], Any]) -> Callable[[str], Any]:
+    """An argparse type for the ``FloorPlanConfig`` field ``name``, checked by the config
+    itself so that its ranges live in one place."""
+    from scenesense_explore.houses import FloorPlanConfig
+
+    def check(text: str) -> Any:
+        value = _number(parse, text, "an integer" if parse is int else "a finite number")
+        try:
+            FloorPlanConfig(**{name: value})
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        return value
+
+    return check
 
 
 def _add_house_options(p: argparse.ArgumentParser) -> None:
@@ -24,21 +134,27 @@ def _add_house_options(p: argparse.ArgumentParser) -> None:
         default="auto",
         help="up axis of a mesh (auto: y for glTF, z otherwise)",
     )
-    g.add_argument("--unit-scale", type=float, default=1.0, help="mesh units to metres")
+    g.add_argument("--unit-scale", type=positive_float, default=1.0, help="mesh units to metres")
     g.add_argument(
         "--allow-non-manifold",
         action="store_true",
         help="accept non-manifold meshes (most real scans: adjacent boxes share edges)",
     )
     g.add_argument(
-        "--pixel-size", type=float, default=plan.pixel_size_m, help="floor plan: m per pixel"
+        "--pixel-size",
+        type=_floor_plan_value("pixel_size_m", float),
+        default=plan.pixel_size_m,
+        help="floor plan: m per pixel",
     )
     g.add_argument(
-        "--wall-height", type=float, default=plan.wall_height_m, help="floor plan: metres"
+        "--wall-height",
+        type=_floor_plan_value("wall_height_m", float),
+        default=plan.wall_height_m,
+        help="floor plan: metres",
     )
     g.add_argument(
         "--occupied-below",
-        type=int,
+        type=_floor_plan_value("occupied_below", int),
         default=plan.occupied_below,
         help="floor plan: grey levels below this are walls",
     )
@@ -134,10 +250,6 @@ def _episode_config(args: argparse.Namespace):
     )
 
 
-def _house_spec(text: str):
-    return int(text) if text.isdigit() else text
-
-
 def cmd_explore(args: argparse.Namespace) -> int:
     """Run one exploration episode and write its metrics, trajectory and pictures."""
     from scenesense_explore.houses import make_house
@@ -150,7 +262,7 @@ def cmd_explore(args: argparse.Namespace) -> int:
     if args.video:
         frames = VideoConfig(frame_period_s=args.video_period)
         video = EpisodeVideo(Path(args.out) / "video.mp4", config.time_limit_s, frames)
-    house = make_house(_house_spec(args.house), **_house_options(args))
+    house = make_house(args.house, **_house_options(args))  # house_spec
     result = run_episode(house, config, progress=not args.quiet, on_step=video)
     paths = write_episode(result, Path(args.out))
     if video is not None:
@@ -458,24 +570,18 @@ CLI_PRESETS = ("lean", "lean-map", "paper")
 CLI_PRECISIONS = ("float32", "bfloat16")  # the predictor's PRECISIONS (a test checks)
 CLI_CALIBRATIONS = ("levels", "distance", "context")  # the predictor's CALIBRATIONS (ditto)
 
+# ---------------------------------------------------------------------- the parser
+# One function per subcommand: each adds its parser to ``sub`` and sets ``func``.
 
-def build_parser() -> argparse.ArgumentParser:
-    from scenesense_explore.houses import GENERATORS, MESH_FORMATS, PLAN_FORMATS, SPLITS
-    from scenesense_explore.planners import GOAL_RULES, PLANNERS, method_names, planner_names
-    from scenesense_explore.runners import LATENCY_KINDS, LOOPS
-    from scenesense_explore.runners.datagen import DATAGEN_POLICIES, DatagenConfig
-    from scenesense_explore.runners.sweep import BACKENDS
 
-    parser = argparse.ArgumentParser(
-        prog="scenesense-explore",
-        description="Measure whether predicting unseen 3D occupancy makes exploration "
-        "faster and safer.",
-    )
-    sub = parser.add_subparsers(dest="command", required=True)
+def _add_house_parser(sub: argparse._SubParsersAction) -> None:
+    from scenesense_explore.houses import MESH_FORMATS, PLAN_FORMATS
 
     p = sub.add_parser("house", help="generate (or load) a house; write mesh, ground truth, PNG")
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--seed", type=int, default=0, help="procedural house seed (default 0)")
+    src.add_argument(
+        "--seed", type=non_negative_int, default=0, help="procedural house seed (default 0)"
+    )
     src.add_argument("--mesh", type=Path, help="a .glb/.gltf/.obj/.ply house mesh instead")
     src.add_argument(
         "--floorplan",
@@ -492,15 +598,21 @@ def build_parser() -> argparse.ArgumentParser:
     _add_house_options(p)
     p.set_defaults(func=cmd_house)
 
+
+def _add_explore_parser(sub: argparse._SubParsersAction) -> None:
+    from scenesense_explore.planners import GOAL_RULES, PLANNERS, method_names, planner_names
+    from scenesense_explore.runners import LATENCY_KINDS, LOOPS
+
     p = sub.add_parser("explore", help="run one exploration episode and write its metrics")
     p.add_argument(
         "--house",
+        type=house_spec,
         default="9",
         help="procedural seed, mesh or floor-plan path (default 9, a test house)",
     )
     p.add_argument(
         "--start",
-        type=float,
+        type=finite_float,
         nargs=3,
         metavar=("X", "Y", "YAW"),
         default=None,
@@ -519,26 +631,29 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="the planner plugin (default: the method's)",
     )
-    p.add_argument("--seed", type=int, default=0, help="episode seed")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="episode seed")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--goal-rule", choices=GOAL_RULES, default=None, help="frontier goal rule")
     p.add_argument(
         "--ompl-planner", choices=sorted(PLANNERS), default=None, help="the OMPL algorithm"
     )
-    p.add_argument("--iterations", type=int, default=None, help="OMPL iteration budget")
+    p.add_argument("--iterations", type=positive_int, default=None, help="OMPL iteration budget")
     p.add_argument(
         "--soft-weight",
-        type=float,
+        type=non_negative_float,
         default=None,
         help="prediction methods: extra metres per metre through predicted occupancy (0: none)",
     )
     p.add_argument("--loop", choices=LOOPS, default=LOOPS[0], help="the exploration loop")
     p.add_argument(
-        "--replan-period", type=float, default=None, help="receding horizon: s between cycles"
+        "--replan-period",
+        type=positive_float,
+        default=None,
+        help="receding horizon: s between cycles",
     )
     p.add_argument(
         "--switch-margin",
-        type=float,
+        type=non_negative_float,
         default=None,
         help="receding horizon: how much better a new goal must be to switch",
     )
@@ -548,10 +663,12 @@ def build_parser() -> argparse.ArgumentParser:
         default="measured",
         help="how planning compute is charged to simulated time",
     )
-    p.add_argument("--latency-s", type=float, default=0.1, help="seconds per plan for 'fixed'")
-    p.add_argument("--resolution", type=int, default=128, help="camera pixels per side")
-    p.add_argument("--time-limit", type=float, default=600.0, help="simulated seconds")
-    p.add_argument("--coverage-target", type=float, default=0.95)
+    p.add_argument(
+        "--latency-s", type=non_negative_float, default=0.1, help="seconds per plan for 'fixed'"
+    )
+    p.add_argument("--resolution", type=positive_int, default=128, help="camera pixels per side")
+    p.add_argument("--time-limit", type=positive_float, default=600.0, help="simulated seconds")
+    p.add_argument("--coverage-target", type=fraction, default=0.95)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
         "--no-return-as-free",
@@ -563,9 +680,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--video", action="store_true", help="also write video.mp4 (a GIF without ffmpeg)"
     )
-    p.add_argument("--video-period", type=float, default=0.5, help="simulated s per frame")
+    p.add_argument("--video-period", type=positive_float, default=0.5, help="simulated s per frame")
     p.set_defaults(func=cmd_explore)
 
+
+def _add_compare_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("compare", help="two runs of one house side by side")
     p.add_argument("run_a", type=Path, help="a run folder (explore --out)")
     p.add_argument("run_b", type=Path)
@@ -573,12 +692,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", action="store_true", help="also the two videos side by side")
     p.set_defaults(func=cmd_compare)
 
+
+def _add_datagen_parser(sub: argparse._SubParsersAction) -> None:
+    from scenesense_explore.houses import GENERATORS, SPLITS
+    from scenesense_explore.runners.datagen import DATAGEN_POLICIES, DatagenConfig
+
     p = sub.add_parser("datagen", help="record predictor training data from explored houses")
     p.add_argument("--split", choices=SPLITS, default="train")
-    p.add_argument("--houses", type=int, default=24, help="number of houses of the split")
+    p.add_argument("--houses", type=positive_int, default=24, help="number of houses of the split")
     p.add_argument(
         "--first-seed",
-        type=int,
+        type=non_negative_int,
         default=0,
         help="the split's houses from this seed on (runs over disjoint seeds may share --out)",
     )
@@ -603,17 +727,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--house",
+        type=house_file,
         nargs="+",
         default=None,
         help="mesh or floor-plan files to explore instead of the split's houses",
     )
     _add_house_options(p)
-    p.add_argument("--episode-time", type=float, default=150.0, help="simulated s per house")
-    p.add_argument("--record-every", type=float, default=1.0, help="simulated s per sample")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--episode-time", type=positive_float, default=150.0, help="simulated s per house"
+    )
+    p.add_argument(
+        "--record-every", type=positive_float, default=1.0, help="simulated s per sample"
+    )
+    p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=cmd_datagen)
 
+
+def _add_train_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train the occupancy diffusion model")
     p.add_argument("--data", type=Path, required=True, help="folder of datagen shards")
     # the predictor's PRESETS, spelled out: importing the predictor loads torch (a test
@@ -626,22 +757,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="RGB-D conditioning (default: the preset's)",
     )
     p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--steps", type=int, default=20_000)
-    p.add_argument("--batch-size", type=int, default=16)
-    p.add_argument("--lr", type=float, default=1e-4)
-    p.add_argument("--warmup", type=int, default=500)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=positive_int, default=20_000)
+    p.add_argument("--batch-size", type=positive_int, default=16)
+    p.add_argument("--lr", type=positive_float, default=1e-4)
+    p.add_argument("--warmup", type=non_negative_int, default=500)
+    p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--device", default=None, help="cpu or cuda (default: cuda if available)")
-    p.add_argument("--checkpoint-every", type=int, default=500)
+    p.add_argument("--checkpoint-every", type=positive_int, default=500)
     p.add_argument(
         "--known-weight",
-        type=float,
+        type=unit_interval,
         default=1.0,
         help="loss weight of the voxels the recorded map observed (unknown ones weigh 1)",
     )
     p.add_argument(
         "--band-weight",
-        type=float,
+        type=positive_float,
         default=1.0,
         help="loss weight of the robot's height band (0.1-1.0 m) against the other layers",
     )
@@ -660,15 +791,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-resume", action="store_true", help="start over, deleting checkpoints")
     p.set_defaults(func=cmd_train)
 
+
+def _add_sampling_options(p: argparse.ArgumentParser) -> None:
+    """The votes and sampler steps of a prediction, the same on calibrate and predict-eval."""
+    p.add_argument(
+        "--k",
+        type=positive_int,
+        default=None,
+        help="samples voted per prediction (default: checkpoint's)",
+    )
+    p.add_argument(
+        "--steps", type=positive_int, default=None, help="sampler steps (default: preset's)"
+    )
+
+
+def _add_calibrate_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "calibrate", help="fit a checkpoint's vote -> probability table on validation data"
     )
     p.add_argument("--checkpoint", type=Path, required=True, help="checkpoint directory")
     p.add_argument("--data", type=Path, required=True, help="validation shards")
-    p.add_argument(
-        "--k", type=int, default=None, help="samples voted per prediction (default: checkpoint's)"
-    )
-    p.add_argument("--steps", type=int, default=None, help="sampler steps (default: preset's)")
+    _add_sampling_options(p)
     p.add_argument(
         "--kind",
         choices=CLI_CALIBRATIONS,
@@ -679,17 +822,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--by-distance", action="store_true", help="the same as --kind distance")
     p.set_defaults(func=cmd_calibrate)
 
+
+def _add_predict_eval_parser(sub: argparse._SubParsersAction) -> None:
+    from scenesense_explore.houses import SPLITS
+
     p = sub.add_parser("predict-eval", help="score the predictor against the running map")
     p.add_argument("--split", choices=[s for s in SPLITS if s != "train"], default="test")
     p.add_argument("--data", type=Path, default=None, help="shards (default runs/data/SPLIT)")
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped model")
+    _add_sampling_options(p)
+    p.add_argument("--max-samples", type=positive_int, default=None)
+    p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument(
-        "--k", type=int, default=None, help="samples voted per prediction (default: checkpoint's)"
+        "--threshold", type=unit_interval, default=0.5, help="occupied from this vote on"
     )
-    p.add_argument("--steps", type=int, default=None, help="sampler steps (default: preset's)")
-    p.add_argument("--max-samples", type=int, default=None)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threshold", type=float, default=0.5, help="occupied from this vote on")
     p.add_argument(
         "--calibrated",
         action="store_true",
@@ -699,6 +845,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("experiments/results/predictor"))
     p.set_defaults(func=cmd_predict_eval)
 
+
+def _add_predict_ablation_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("predict-ablation", help="the paper's three ablations on one test house")
     p.add_argument("--data", type=Path, default=None, help="test shards (default runs/data/test)")
     p.add_argument("--house", default=None, help="shard file name (default: the first)")
@@ -710,18 +858,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="for a conditional --checkpoint: the inpainting-only model its "
         "conditioning-off row compares with (default: the shipped model)",
     )
-    p.add_argument("--max-samples", type=int, default=48)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-samples", type=positive_int, default=48)
+    p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--out", type=Path, default=Path("experiments/results/predictor"))
     p.set_defaults(func=cmd_predict_ablation)
+
+
+def _add_sweep_parser(sub: argparse._SubParsersAction) -> None:
+    from scenesense_explore.runners.sweep import BACKENDS
 
     p = sub.add_parser("sweep", help="houses x seeds x methods x latencies, resumable")
     p.add_argument("config", type=Path, help="a sweep TOML (see experiments/baselines.toml)")
     p.add_argument("--out", type=Path, default=None, help="default runs/sweeps/CONFIG_NAME")
-    p.add_argument("--workers", type=int, default=2, help="episodes at a time")
+    p.add_argument("--workers", type=positive_int, default=2, help="episodes at a time")
     p.add_argument(
         "--measured-workers",
-        type=int,
+        type=positive_int,
         default=1,
         help="episodes at a time under measured latency (wall-clock planning time)",
     )
@@ -732,14 +884,47 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-report", action="store_true", help="skip the report at the end")
     p.set_defaults(func=cmd_sweep)
 
+
+def _add_report_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("report", help="report a sweep folder: report.md, plots, summary.json")
     p.add_argument("results", type=Path, help="the sweep's output folder")
     p.add_argument("--out", type=Path, default=None, help="default: the results folder")
     p.set_defaults(func=cmd_report)
 
+
+def _add_demo_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="run the main job on the default test house")
     p.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder")
     p.set_defaults(func=cmd_demo)
+
+
+# in the order ``--help`` lists them
+SUBCOMMAND_PARSERS = (
+    _add_house_parser,
+    _add_explore_parser,
+    _add_compare_parser,
+    _add_datagen_parser,
+    _add_train_parser,
+    _add_calibrate_parser,
+    _add_predict_eval_parser,
+    _add_predict_ablation_parser,
+    _add_sweep_parser,
+    _add_report_parser,
+    _add_demo_parser,
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``scenesense-explore`` parser: one subparser per command, each from its own
+    ``_add_*_parser``."""
+    parser = argparse.ArgumentParser(
+        prog="scenesense-explore",
+        description="Measure whether predicting unseen 3D occupancy makes exploration "
+        "faster and safer.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in SUBCOMMAND_PARSERS:
+        add(sub)
     return parser
 
 
