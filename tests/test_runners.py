@@ -16,6 +16,7 @@ from scenesense_explore.runners import (
     EpisodeRunner,
     LatencyModel,
     LoopConfig,
+    Mode,
     run_episode,
 )
 
@@ -87,6 +88,36 @@ def test_episode_ends_with_a_reason_in_a_closed_room(closed_room, loop):
     assert result.end_reason == "frontiers exhausted"
     assert m["coverage_final"] > 0.9 and m["collisions"] == 0 and m["loop"] == loop
     assert m["min_clearance_m"] > 0.0 and m["stops"] >= 0
+
+
+@pytest.mark.parametrize("loop", LOOPS)
+def test_the_runner_holds_one_mode_and_sets_every_attribute_in_init(closed_room, loop):
+    cfg = EpisodeConfig(
+        latency=LatencyModel("fixed", 0.2), loop=LoopConfig(kind=loop), time_limit_s=6.0
+    )
+    runner = EpisodeRunner(closed_room, cfg, ScriptedPlanner(lambda call: (A, 1.0, [])))
+    attributes = set(vars(runner))
+    assert runner.mode is Mode.PLANNING and runner.current is None and runner.follower is None
+    seen = []
+    original = runner.transition
+
+    def spy(mode, **data):
+        original(mode, **data)
+        seen.append(mode)
+        state = runner.state
+        moving = mode in (Mode.FOLLOWING, Mode.ESCAPING)
+        assert (state.follower is not None) == moving, "a follower exactly while moving"
+        assert (state.plan is not None) == (moving or mode is Mode.LOOKING)
+        assert (state.end_reason is not None) == (mode is Mode.DONE)
+        assert state.arrival is None or mode is Mode.FOLLOWING
+
+    runner.transition = spy
+    result = runner.run()
+    assert set(vars(runner)) - {"transition"} == attributes, "attributes made outside __init__"
+    assert {Mode.WAITING, Mode.FOLLOWING, Mode.DONE} <= set(seen)
+    assert seen[-1] is Mode.DONE and result.end_reason == runner.state.end_reason
+    with pytest.raises(RuntimeError, match="no transition from done"):
+        original(Mode.FOLLOWING)
 
 
 class ScriptedPlanner:
@@ -209,6 +240,7 @@ def run_cli(tmp_path, name, latency, loop):
     return json.loads((out / "metrics.json").read_text()), out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("latency", "loop"),
     [("zero", "receding_horizon"), ("fixed", "receding_horizon"), ("fixed", "stop_and_plan")],
@@ -424,6 +456,7 @@ print(json.dumps(run_episode(29, config).metrics, default=str))
     return json.loads(done.stdout.splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_a_path_is_checked_again_as_soon_as_an_obstacle_is_seen_near_it():
     late = _house_29_corner(None)  # checked at the cycles only: the robot touches the box
     assert late["collisions"] >= 1 and late["obstacle_rechecks"] == 0

@@ -7,6 +7,8 @@ from scenesense_explore.runners.episode import (
     EpisodeResult,
     EpisodeRunner,
     LoopConfig,
+    Mode,
+    RunnerState,
     run_episode,
 )
 from scenesense_explore.runners.latency import LATENCY_KINDS, LatencyModel
@@ -19,5 +21,7 @@ __all__ = [
     "EpisodeRunner",
     "LatencyModel",
     "LoopConfig",
+    "Mode",
+    "RunnerState",
     "run_episode",
 ]

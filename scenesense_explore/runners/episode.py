@@ -24,6 +24,7 @@ is dropped when the camera sees what blocks it, not up to a cycle later.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, replace
@@ -181,6 +182,52 @@ def run_episode(
     return EpisodeRunner(house, cfg, planner, progress, on_step).run(seeded)
 
 
+class Mode(enum.Enum):
+    """What the robot is doing: the episode runner is always in exactly one of these."""
+
+    PLANNING = "planning"  # nothing to follow: the next cycle plans
+    WAITING = "waiting"  # nothing to follow: standing still while a plan is computed
+    FOLLOWING = "following"  # driving along a planned path
+    ESCAPING = "escaping"  # driving precisely along an escape path out of the safety margin
+    LOOKING = "looking"  # turning in place to face a plan's point
+    DONE = "done"  # the loop ended the episode (frontiers exhausted, stuck)
+
+
+# the modes each mode may change to; every change goes through ``EpisodeRunner.transition``
+_ENDS_OR_MOVES = frozenset({Mode.FOLLOWING, Mode.ESCAPING, Mode.DONE})
+TRANSITIONS: dict[Mode, frozenset[Mode]] = {
+    Mode.PLANNING: _ENDS_OR_MOVES | {Mode.WAITING, Mode.LOOKING},
+    Mode.WAITING: _ENDS_OR_MOVES | {Mode.PLANNING, Mode.LOOKING},
+    Mode.FOLLOWING: _ENDS_OR_MOVES | {Mode.PLANNING, Mode.WAITING},
+    Mode.ESCAPING: _ENDS_OR_MOVES | {Mode.PLANNING, Mode.WAITING},
+    Mode.LOOKING: _ENDS_OR_MOVES | {Mode.PLANNING, Mode.WAITING},
+    Mode.DONE: frozenset(),
+}
+MOVING_MODES = (Mode.FOLLOWING, Mode.ESCAPING)  # the modes with a path and a follower
+IDLE_MODES = (Mode.PLANNING, Mode.WAITING)  # the modes with nothing to follow or face
+
+
+@dataclass(frozen=True)
+class ArrivalPlan:
+    """A plan made from the goal ahead, for when the robot gets there, and its record."""
+
+    plan: Plan
+    record: dict
+
+
+@dataclass(frozen=True)
+class RunnerState:
+    """The runner's mode and the data that mode holds: the plan followed (``FOLLOWING``,
+    ``ESCAPING``) or faced (``LOOKING``), its path follower, the plan kept for the arrival
+    (``FOLLOWING``), why the episode ended (``DONE``)."""
+
+    mode: Mode = Mode.PLANNING
+    plan: Plan | None = None
+    follower: PathFollower | None = None
+    arrival: ArrivalPlan | None = None
+    end_reason: str | None = None
+
+
 @dataclass
 class _Pending:
     """A plan computed at ``requested_s`` that the robot may use from ``ready_s``."""
@@ -228,17 +275,15 @@ class EpisodeRunner:
         self.bar = _progress(progress, config.time_limit_s, self.env.house.name)
         self._record_pose = getattr(planner, "record_pose", None)
         self._arrived = getattr(planner, "arrived", None)
-        self.done = False
-        self.end_reason: str | None = None
+        self.state = RunnerState()  # the robot's mode and its data
+        self.env_ended = False  # the env ended the episode (coverage target or time limit)
+        self.pending: _Pending | None = None  # a plan in flight (receding horizon)
         self.debt = 0.0  # charged compute not yet turned into whole control steps
-        self.current: Plan | None = None  # the plan being followed
-        self.follower: PathFollower | None = None
         self.last_rest: np.ndarray | None = None  # the rest of the last path left
-        self.looking: Plan | None = None  # a plan whose face point the robot turns to
-        self.pending: _Pending | None = None
-        self.next_plan: Plan | None = None  # planned from the goal, used on arrival
-        self._next_record: dict | None = None
         self.reason = "start"  # why the next cycle happens
+        self.next_cycle_s = 0.0  # receding horizon: when the next cycle is due
+        self.last_request_s = -np.inf  # receding horizon: when the last plan was requested
+        self.since_check_s = 0.0  # stop and plan: simulated seconds since the last check
         self.failures = 0
         self.max_deviation = 0.0
         self._idle, self._last_time = 0, self.env.sim_time
@@ -260,6 +305,43 @@ class EpisodeRunner:
             )
             source = make_source(prediction, self.env.house.ground_truth)
             self.worker = PredictionWorker(source, prediction, self.layer, latency, config.seed)
+
+    # ------------------------------------------------------------------ the state
+    @property
+    def mode(self) -> Mode:
+        return self.state.mode
+
+    @property
+    def current(self) -> Plan | None:
+        """The plan whose path is being followed (None when not moving along one)."""
+        return self.state.plan if self.state.mode in MOVING_MODES else None
+
+    @property
+    def follower(self) -> PathFollower | None:
+        return self.state.follower
+
+    @property
+    def finished(self) -> bool:
+        return self.env_ended or self.state.mode is Mode.DONE
+
+    @property
+    def end_reason(self) -> str | None:
+        return self.state.end_reason
+
+    def transition(self, mode: Mode, **data: Any) -> None:
+        """Change the runner's mode, with the data the new mode holds (``RunnerState``);
+        the only place the state changes. Data not given is cleared."""
+        if mode not in TRANSITIONS[self.state.mode]:
+            raise RuntimeError(f"no transition from {self.state.mode.value} to {mode.value}")
+        self.state = RunnerState(mode, **data)
+
+    def idle(self) -> None:
+        """Nothing to follow or face: wait for the plan in flight, or plan next."""
+        self.transition(Mode.WAITING if self.pending is not None else Mode.PLANNING)
+
+    def end(self, reason: str) -> None:
+        """The loop ends the episode."""
+        self.transition(Mode.DONE, end_reason=reason)
 
     # ------------------------------------------------------------------ shared steps
     def run(self, ompl_seeded: bool = True) -> EpisodeResult:
@@ -296,7 +378,7 @@ class EpisodeRunner:
             self.bar.n = min(self.bar.total, round(self.info["sim_time_s"], 1))
             self.bar.set_postfix(coverage=f"{self.info['coverage']:.0%}", refresh=False)
             self.bar.update(0)
-        self.done = terminated or truncated
+        self.env_ended = terminated or truncated
 
     def obstacle_near_path(self) -> bool:
         """Whether the last scan newly observed an occupied voxel, in the robot's body band,
@@ -334,7 +416,7 @@ class EpisodeRunner:
     def spin(self) -> None:
         """Turn a full circle in place to see around the start (not counted as a stop)."""
         turned = 0.0
-        while turned < 2 * np.pi and not self.done:
+        while turned < 2 * np.pi and not self.env_ended:
             self.advance(0.0, self.robot.max_turn_rate, spinning=True)
             turned += self.robot.max_turn_rate * self.dt
 
@@ -369,9 +451,8 @@ class EpisodeRunner:
                 lookahead=loop.escape_lookahead_m,
                 roll_speed=0.0,  # inside the margin already: turn in place, never roll
             )
-        self.current, self.looking = plan, None
-        self.next_plan = self._next_record = None
-        self.follower = PathFollower(plan.path, follower)
+        mode = Mode.ESCAPING if plan.status == "escape" else Mode.FOLLOWING
+        self.transition(mode, plan=plan, follower=PathFollower(plan.path, follower))
         self.relied_on = self.predicted_points(plan.path)
         self.env.overlays.update(goal=plan.goal, path=plan.path)
         self.failures = 0
@@ -454,9 +535,13 @@ class EpisodeRunner:
     def drop(self, reason: str) -> None:
         """Stop following the current plan."""
         self.remember_rest()
-        self.current = self.follower = None
+        self.idle()
         self.env.overlays.pop("path", None)
         self.reason = reason
+
+    def look_at(self, plan: Plan) -> None:
+        """Turn in place to face the plan's point."""
+        self.transition(Mode.LOOKING, plan=plan)
 
     def remember_rest(self) -> None:
         """Keep the rest of the path being left: a robot still moving brakes along it."""
@@ -526,6 +611,7 @@ class EpisodeRunner:
 
     def look_done(self, plan: Plan) -> None:
         """The robot faces the plan's point: tell the planner, then plan again."""
+        self.idle()
         if self._arrived is not None:
             self._arrived(plan, self.env.map)
         self.reason = "looked"
@@ -567,8 +653,7 @@ class EpisodeRunner:
     # ------------------------------------------------------------------ receding horizon
     def _receding_horizon(self) -> None:
         self.next_cycle_s = self.env.sim_time
-        self.last_request_s = -np.inf
-        while not self.done and self.end_reason is None:
+        while not self.finished:
             if self.wait_if_idle():
                 continue
             if self.obstacle_news and self.recheck():
@@ -585,8 +670,7 @@ class EpisodeRunner:
         now = self.env.sim_time
         if now >= self.next_cycle_s - _EPS:
             return True
-        idle = self.current is None and self.looking is None
-        return idle and now > self.last_request_s + _EPS
+        return self.mode in IDLE_MODES and now > self.last_request_s + _EPS
 
     def _request(self) -> None:
         """One cycle: check the path being followed, plan, and put the plan in flight. Close
@@ -610,6 +694,8 @@ class EpisodeRunner:
             charged,
             arrival is not None,
         )
+        if self.mode is Mode.PLANNING:
+            self.transition(Mode.WAITING)
         self.next_cycle_s = now + self.cfg.loop.replan_period_s
         self.last_request_s = now
         self.reason = "period"
@@ -621,12 +707,11 @@ class EpisodeRunner:
         if not self.keep_clear_part():
             self.drop("path_invalid")
         self.reason = "path_invalid"
-        self.next_plan = self._next_record = None
 
     def keep_clear_part(self) -> bool:
         """The current path became blocked: keep driving its clear first part while the new
-        plan is computed, when that part is longer than the robot's stopping distance; False
-        when it is too short."""
+        plan is computed, when that part is longer than the robot's stopping distance (the
+        plan kept for the old path's end is dropped); False when it is too short."""
         rest = self.follower.rest(self.env.robot.pose[:2])
         cfg, speed = self.cfg.follower, self.env.robot.speed
         stop = cfg.stopping_distance(speed)
@@ -634,10 +719,9 @@ class EpisodeRunner:
         if keep < stop + cfg.arrival_tolerance:
             return False
         part = polyline_prefix(rest, keep)
-        self.current = replace(
-            self.current, path=part, goal=part[-1], face=None, look_on_arrival=False
-        )
-        self.follower = PathFollower(part, self.cfg.follower)
+        plan = replace(self.current, path=part, goal=part[-1], face=None, look_on_arrival=False)
+        follower = PathFollower(part, self.cfg.follower)
+        self.transition(self.mode, plan=plan, follower=follower)
         return True
 
     def _arrival_pose(self) -> np.ndarray | None:
@@ -646,7 +730,7 @@ class EpisodeRunner:
         plan, follower = self.current, self.follower
         if plan is None or plan.status == "escape" or self._looks_on_arrival(plan):
             return None
-        if self.next_plan is not None or len(plan.path) < 2:
+        if self.state.arrival is not None or len(plan.path) < 2:
             return None
         rest = follower.rest(self.env.robot.pose[:2])
         if polyline_length(rest) > self.cfg.loop.preplan_distance_m:
@@ -664,17 +748,22 @@ class EpisodeRunner:
         """A plan became usable: switch to it, keep the current one, keep it for the arrival,
         or count a failure."""
         plan, self.pending = pending.plan, None
-        busy = self.current is not None or self.looking is not None
+        if self.mode is Mode.WAITING:
+            self.transition(Mode.PLANNING)
+        busy = self.mode not in IDLE_MODES
         if pending.for_arrival and (plan.status == "no_frontiers" or (busy and plan.followable)):
             # kept for the arrival (nothing left, as seen from the goal, is not the end)
             self._record(pending, adopted=False)
-            if plan.followable:
-                self.next_plan, self._next_record = plan, self.rec.plans[-1]
+            if plan.followable and self.mode is Mode.FOLLOWING:
+                arrival = ArrivalPlan(plan, self.rec.plans[-1])
+                self.transition(
+                    Mode.FOLLOWING, plan=self.current, follower=self.follower, arrival=arrival
+                )
             return
         adopted = False
         switch = None if not busy or not plan.followable else self._switch(plan)
         if plan.status == "no_frontiers":
-            self.end_reason = "frontiers exhausted"
+            self.end("frontiers exhausted")
         elif plan.followable and (not busy or plan.status == "escape" or switch is not None):
             if plan.status == "escape":  # out of the margin from where the robot is now
                 joined = replace(plan, path=np.vstack([self.env.robot.pose[:2], plan.path[1:]]))
@@ -707,13 +796,13 @@ class EpisodeRunner:
         self.failures += 1
         self.reason = status
         if self.failures >= self.cfg.loop.max_failures:
-            self.end_reason = f"stuck ({status})"
+            self.end(f"stuck ({status})")
 
     def _switch(self, plan: Plan) -> str | None:
         """Whether to leave the current goal for the plan's: ``"must"`` when the current goal
         is no longer wanted, ``"better"`` when the new one is worth clearly more (so goals do
         not flicker), None to keep the current goal."""
-        current = self.current or self.looking
+        current = self.state.plan
         if current.status == "escape":
             return None
         near = self.cfg.loop.same_goal_m
@@ -733,35 +822,32 @@ class EpisodeRunner:
             return "better"
         return None
 
-    def use_next_plan(self) -> bool:
+    def use_arrival_plan(self, arrival: ArrivalPlan | None) -> bool:
         """On arrival: switch to the plan made from the goal, if it is still good."""
-        plan, record = self.next_plan, self._next_record
-        self.next_plan = self._next_record = None
-        if plan is None:
+        if arrival is None:
             return False
-        joined = self.from_here(plan)
+        joined = self.from_here(arrival.plan)
         if joined is None:
             return False
         self.follow(joined)
-        record["adopted"] = True
+        arrival.record["adopted"] = True
         return True
 
     def _act(self) -> None:
         """One control step: turn to look, follow the path, or stand still."""
-        if self.looking is not None:
-            if not self.face_step(self.looking.face):
-                plan, self.looking = self.looking, None
-                self.look_done(plan)
+        if self.mode is Mode.LOOKING:
+            if not self.face_step(self.state.plan.face):
+                self.look_done(self.state.plan)
             return
-        if self.follower is not None:
+        if self.mode in MOVING_MODES:
             linear, angular = self.follower.command(self.env.robot.pose)
             if self.follower.done:
-                plan = self.current
+                plan, arrival = self.current, self.state.arrival
                 self.drop("arrived")
                 if self._looks_on_arrival(plan):
-                    self.looking = plan
+                    self.look_at(plan)
                 else:
-                    self.use_next_plan()
+                    self.use_arrival_plan(arrival)
                 return
             self.advance(linear, angular)
             return
@@ -769,65 +855,65 @@ class EpisodeRunner:
 
     # ------------------------------------------------------------------ stop and plan
     def _stop_and_plan(self) -> None:
-        facing: Plan | None = None  # arrived: turn to face its point before the next plan
-        since_check = 0.0
-        while not self.done:
+        while not self.finished:
             if self.wait_if_idle():
                 continue
-            if facing is not None:
-                if self.face_step(facing.face):
+            if self.mode is Mode.LOOKING:
+                if self.face_step(self.state.plan.face):
                     continue
-                self.look_done(facing)
-                facing = None
-            if self.follower is None:
-                if not self._plan_and_wait():
-                    break
-                continue
-            linear, angular = self.follower.command(self.env.robot.pose)
-            if self.follower.done:
-                plan = self.current
-                self.drop("arrived")
-                if plan.status != "escape" and plan.face is not None:
-                    facing = plan
-                continue
-            self.advance(linear, angular)
-            since_check += self.dt
-            if self.done:
-                continue
-            if self.obstacle_news and self.recheck():
-                since_check = 0.0
-                self.drop("path_invalid")
-            elif since_check >= self.cfg.loop.check_period_s - _EPS:
-                since_check = 0.0
-                self._check_while_driving()
+                self.look_done(self.state.plan)
+            if self.mode in IDLE_MODES:
+                self._plan_and_wait()
+            else:
+                self._drive_and_check()
 
-    def _plan_and_wait(self) -> bool:
+    def _drive_and_check(self) -> None:
+        """One control step along the path; on arrival turn to face its point; check the
+        path at once for a newly seen obstacle, and every check period."""
+        linear, angular = self.follower.command(self.env.robot.pose)
+        if self.follower.done:
+            plan = self.current
+            self.drop("arrived")
+            if plan.status != "escape" and plan.face is not None:
+                self.look_at(plan)
+            return
+        self.advance(linear, angular)
+        self.since_check_s += self.dt
+        if self.env_ended:
+            return
+        if self.obstacle_news and self.recheck():
+            self.since_check_s = 0.0
+            self.drop("path_invalid")
+        elif self.since_check_s >= self.cfg.loop.check_period_s - _EPS:
+            self.since_check_s = 0.0
+            self._check_while_driving()
+
+    def _plan_and_wait(self) -> None:
         """Plan, stand still while the computer works, then follow the plan or count the
-        failure (standing one step: a stop, not a pause). False when the episode ends."""
+        failure (standing one step: a stop, not a pause)."""
         plan = self.plan_from(self.env.robot.pose)
         charged, steps = self.charge(plan.compute_s)
         self.rec.plan(self.info["sim_time_s"], plan.compute_s, charged, plan.status, self.reason)
         self.show_frontiers(plan)
+        self.transition(Mode.WAITING)
         for _ in range(steps):
-            if self.done:
-                return False
+            if self.env_ended:
+                return
             self.advance(0.0, 0.0, waiting=True)
-        if self.done:
-            return False
+        self.transition(Mode.PLANNING)
+        if self.env_ended:
+            return
         if plan.followable:
             if plan.status == "ok":  # a robot still rolling needs its lead-in too
                 plan = self.from_here(plan) or plan
             self.follow(plan)
             self.reason = "escape" if plan.status == "escape" else self.reason
-            return True
-        if plan.status == "no_frontiers":
-            self.end_reason = "frontiers exhausted"
-            return False
-        self._failed(plan.status)
-        if self.end_reason is not None:
-            return False
-        self.advance(0.0, 0.0)
-        return True
+        elif plan.status == "no_frontiers":
+            self.end("frontiers exhausted")
+        else:
+            self._failed(plan.status)
+            if not self.finished:
+                self.advance(0.0, 0.0)
 
     def _check_while_driving(self) -> None:
         """Every check period: drop a path that became blocked or a goal that closed."""
@@ -842,9 +928,9 @@ class EpisodeRunner:
     # ------------------------------------------------------------------ results
     def _finish(self, ompl_seeded: bool) -> EpisodeResult:
         cfg, info = self.cfg, self.info
-        if self.end_reason is None:
+        if self.mode is not Mode.DONE:
             reached = info["coverage"] >= cfg.coverage_target
-            self.end_reason = "coverage target reached" if reached else "time limit"
+            self.end("coverage target reached" if reached else "time limit")
         if self.bar is not None:
             self.bar.close()
         planner_config = getattr(self.planner, "config", None)
