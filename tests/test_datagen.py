@@ -17,6 +17,7 @@ def test_ground_truth_crop_is_an_exact_window():
     np.testing.assert_array_equal(edge[10:, 10:], gt.occupancy[:30, :30, :23])
 
 
+@pytest.mark.slow
 def test_datagen_writes_aligned_resumable_shards(tmp_path):
     cfg = DatagenConfig(split="val", houses=1, episode_time_s=6.0, record_every_s=1.0, points=64)
     paths = generate(cfg, tmp_path, progress=False)

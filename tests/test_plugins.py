@@ -69,6 +69,7 @@ def test_registered_plugins_are_built_and_checked():
         register_planner("broken", 3)
 
 
+@pytest.mark.slow
 def test_third_party_plugins_are_found_through_the_entry_point_group(tmp_path):
     (tmp_path / "thirdparty_planner.py").write_text(
         textwrap.dedent(

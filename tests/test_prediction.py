@@ -177,6 +177,7 @@ def test_prediction_methods_use_the_predictive_planner():
         make_method("oracle", settings={"ompl": {"planner": "RRTConnect"}})
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("method", "loop"),
     [
@@ -263,6 +264,7 @@ def test_the_prediction_observation_env_passes_check_env_and_is_deterministic(so
     assert (traces[0] != 0.5).any() and np.all((traces[0] >= 0) & (traces[0] <= 1))
 
 
+@pytest.mark.slow
 def test_explore_cli_runs_a_prediction_method_and_pictures_sit_side_by_side(tmp_path):
     import json
     import subprocess
@@ -292,6 +294,7 @@ def _episode_bytes(tmp_path, name, method, latency):
     return (out / "metrics.json").read_bytes(), (out / "trajectory.csv").read_bytes()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("method", "latency"),
     [
@@ -416,6 +419,7 @@ def test_a_frontier_onto_a_small_predicted_pocket_ranks_lower():
         make_method("oracle", settings={"dead_end_m2": -1.0})
 
 
+@pytest.mark.slow
 def test_a_sweep_worker_shares_one_warmed_predictor_per_checkpoint_version(tiny_checkpoint):
     import torch
 

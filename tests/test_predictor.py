@@ -488,6 +488,7 @@ def test_bfloat16_training_resumes_exactly_and_init_from_starts_from_weights(tmp
         train(tmp_path / "data", TINY_MAP, tmp_path / "e", precision="float16", **kw)
 
 
+@pytest.mark.slow
 @settings(max_examples=8, deadline=None)
 @given(seed=st.integers(0, 10_000))
 def test_bfloat16_prediction_keeps_observed_space_and_is_close_to_float32(seed):
@@ -526,6 +527,7 @@ def test_bfloat16_denoiser_is_a_cached_cast_copy_matching_autocast():
         predictor.denoiser("float16")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("config", [TINY_MAP, TINY_COND], ids=["map-input", "conditional"])
 def test_frozen_denoiser_matches_the_eager_copy_and_keeps_a_graph_per_shape(config):
     from scenesense_explore.predictor.frozen import MAX_GRAPHS, FrozenDenoiser
@@ -738,6 +740,7 @@ def test_evaluate_predictor_can_threshold_the_calibrated_probability(tmp_path, t
     assert raw["model"]["recall_unobserved"] > 0.0
 
 
+@pytest.mark.slow
 def test_ablation_covers_the_papers_three_ablations(tmp_path, tiny, tiny_cond):
     _synthetic_shards(tmp_path / "data", n=4)
     table = run_ablation(

@@ -165,6 +165,7 @@ def test_changed_config_is_refused_unless_forced(tmp_path):
     assert json.loads((tmp_path / CONFIG_FILE).read_text())["time_limit_s"] == 5.0
 
 
+@pytest.mark.slow
 def test_a_failing_episode_is_recorded_and_the_sweep_goes_on(tmp_path):
     data = {
         **TINY,
