@@ -1,6 +1,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from scenesense_explore.houses import generate_house
 from scenesense_explore.predictor.data import load_shards
