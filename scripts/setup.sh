@@ -23,5 +23,5 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install -q --upgrade pip
 # torch==2.13.0 is pinned in pyproject.toml so pip never pulls a multi-GB CUDA build.
-.venv/bin/python -m pip install -q -e ".[dev,rl,ray,video]"
+.venv/bin/python -m pip install -q -e ".[dev,rl,ray,video,onnx]"
 .venv/bin/python -c "import open3d, ompl, fcl, mujoco, torch; print('setup: ok, torch', torch.__version__)"
