@@ -3,7 +3,7 @@
 VENV := .venv
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint install
+.PHONY: demo test test-fast lint install
 
 $(STAMP): pyproject.toml scripts/setup.sh
 	bash scripts/setup.sh
@@ -18,3 +18,7 @@ test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/python -m pytest -q
+
+# the loop between two edits: unit and property tests of every room, no end-to-end episodes
+test-fast: $(STAMP)
+	$(VENV)/bin/python -m pytest -q -m "not slow"
