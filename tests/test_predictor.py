@@ -811,3 +811,21 @@ def test_fid_kid_feeds_clean_fid_every_height_slice(tmp_path, monkeypatch):
             assert image.shape == GRID_SHAPE[:2] and image.dtype == np.uint8
             np.testing.assert_array_equal(image == 255, grids[i, :, :, z])
     assert seen["fid"]["mode"] == "clean" and seen["kid"]["mode"] == "clean"
+
+
+def test_the_fingerprint_follows_what_predicts_not_descriptive_metadata(tiny_checkpoint):
+    from scenesense_explore.predictor.calibration import METADATA_KEY
+    from scenesense_explore.predictor.checkpoint import fingerprint, update_metadata
+
+    directory = tiny_checkpoint()
+    before = fingerprint(directory)
+    update_metadata(directory, command="train ...", commit="abc1234", data="runs/data/x")
+    assert fingerprint(directory) == before, "a description is not another predictor"
+    update_metadata(directory, **{METADATA_KEY: {"kind": "levels", "table": [0.1, 0.9]}})
+    calibrated = fingerprint(directory)
+    assert calibrated != before, "another calibration predicts otherwise"
+    weights = directory / "model.safetensors"
+    data = bytearray(weights.read_bytes())
+    data[-1] ^= 1
+    weights.write_bytes(bytes(data))
+    assert fingerprint(directory) not in (before, calibrated)

@@ -18,6 +18,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
+from scenesense_explore.predictor.calibration import METADATA_KEY
 from scenesense_explore.predictor.config import PredictorConfig
 from scenesense_explore.predictor.model import OccupancyDenoiser
 
@@ -59,22 +60,28 @@ def save_checkpoint(
 
 
 def fingerprint(directory: str | Path) -> str:
-    """A short hash of a checkpoint's config and weights: results made with other weights
-    (or another calibration, which lives in the config) carry another fingerprint."""
+    """A short hash of what a checkpoint predicts with: its weights, its model and sampler
+    config and its vote calibration (which lives in the config's metadata). Results made
+    with other weights or another calibration carry another fingerprint; descriptive
+    metadata (how and from what it was trained) does not change it."""
     paths = [Path(directory).resolve() / name for name in (CONFIG_FILE, WEIGHTS_FILE)]
     for path in paths:
         if not path.is_file():
             raise CheckpointNotFoundError(f"{path} does not exist")
     stamps = tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in paths)
-    return _hash_files(stamps)
+    return _hash_checkpoint(stamps)
 
 
 @functools.lru_cache(maxsize=16)
-def _hash_files(stamps: tuple[tuple[str, int, int], ...]) -> str:
-    """sha256 of the files, cached while their paths, times and sizes stay the same."""
-    digest = hashlib.sha256()
-    for path, _, _ in stamps:
-        digest.update(Path(path).read_bytes())
+def _hash_checkpoint(stamps: tuple[tuple[str, int, int], ...]) -> str:
+    """sha256 of the predicting part of the config and the weights, cached while their
+    paths, times and sizes stay the same."""
+    (config_path, *_), (weights_path, *_) = stamps
+    header = json.loads(Path(config_path).read_text())
+    predicting = {k: v for k, v in header.items() if k != "metadata"}
+    predicting[METADATA_KEY] = header.get("metadata", {}).get(METADATA_KEY)
+    digest = hashlib.sha256(json.dumps(predicting, sort_keys=True).encode())
+    digest.update(Path(weights_path).read_bytes())
     return digest.hexdigest()[:16]
 
 
