@@ -104,7 +104,8 @@ class OnnxDenoiser(nn.Module):
     exported graph and session per input signature, built on first use (about 2 s each).
 
     Measured beside the frozen graphs by ``benchmarks/predictor.py --compare-paths``; the
-    predictor does not pick it (it was not faster on the host it was measured on). ONNX
+    predictor does not pick it: on a 2-core AVX-512 host the shipped model's 4-window call
+    took 0.77 s through it against 0.66 s in eager float32 torch (same votes). ONNX
     Runtime picks its kernels from the CPU alone: ``ONEDNN_MAX_CPU_ISA``,
     ``MKL_ENABLE_INSTRUCTIONS`` and ``ATEN_CPU_CAPABILITY`` do not restrict it. Needs the
     ``onnx`` extra (onnxruntime and onnx). ``threads``: intra-op threads (default: torch's).

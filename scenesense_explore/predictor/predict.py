@@ -38,10 +38,11 @@ from scenesense_explore.predictor.sampling import sample_occupancy
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights"
 # How a denoiser runs: "frozen" TorchScript graphs (CPU only) or "eager" PyTorch modules.
 EXECUTIONS: tuple[str, ...] = ("frozen", "eager")
-# The path each number format takes on the CPU unless told otherwise. bfloat16: frozen graphs
-# (1.04-1.36x its eager copy, `benchmarks/predictor.py`). float32: eager, because its frozen
-# graphs measured slower, natively and under the AVX2 restriction
-# (`benchmarks/predictor.py --compare-paths`).
+# The path each number format takes on the CPU unless told otherwise
+# (`benchmarks/predictor.py --compare-paths`, the shipped model's 4-window call on a 2-core
+# AVX-512 BF16 host without AMX): bfloat16 frozen graphs (0.95 s; eager 0.98 s); float32
+# eager, as its frozen graphs were slower (0.66 s against 0.73 s natively, 1.18 s against
+# 1.20 s under the AVX2 restriction, where emulated bfloat16 took 6.2 s).
 CPU_EXECUTION: dict[str, str] = {"bfloat16": "frozen", "float32": "eager"}
 
 PointsInput = np.ndarray | Sequence[np.ndarray | None] | None
