@@ -541,12 +541,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             retry_failed=args.retry_failed,
             measured_workers=args.measured_workers,
         )
-    except KeyboardInterrupt:
-        print(
-            f"\ninterrupted: finished episodes are kept in {out}; rerun the same command to resume",
-            file=sys.stderr,
-        )
-        return 130
+    except KeyboardInterrupt as exc:  # SweepInterrupted (SIGINT, SIGTERM) or a bare Ctrl-C
+        _print_resume(args, config, out, exc)
+        return getattr(exc, "exit_code", 130)
     print(
         f"{len(outcome.rows)} episodes in {out} ({outcome.ran} run now, {outcome.skipped} "
         f"already done, {outcome.failed} failed)"
@@ -555,6 +552,24 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         paths = write_report(out)
         print(f"report: {paths[0]}")
     return 0
+
+
+def _print_resume(args: argparse.Namespace, config, out: Path, exc: KeyboardInterrupt) -> None:
+    """Tell an interrupted sweep's user what is kept and the command that resumes it."""
+    import shlex
+
+    from scenesense_explore.runners.sweep import RESULTS_FILE, job_key, read_rows
+
+    kept = {job_key(r["job"]) for r in read_rows(out / RESULTS_FILE)}
+    jobs = config.jobs()
+    done = sum(job_key(j) in kept for j in jobs)
+    what = f" by {exc}" if str(exc) else ""
+    command = "scenesense-explore " + shlex.join(getattr(args, "argv", sys.argv[1:]))
+    print(
+        f"\ninterrupted{what}: {done} of {len(jobs)} episodes are done and kept in {out}; "
+        f"rerun the same command to resume:\n  {command}",
+        file=sys.stderr,
+    )
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -930,6 +945,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command, to rerun it
     from scenesense_explore.houses import HouseLoadError
 
     try:

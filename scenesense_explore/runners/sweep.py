@@ -5,20 +5,30 @@ sweep resumes where it stopped and ends with the rows an uninterrupted one would
 A sweep is described by a TOML file (see ``SweepConfig.from_dict`` and
 ``experiments/baselines.toml``). Every episode becomes a job, a plain JSON-able dict, and every
 finished job a row of ``episodes.jsonl`` keyed by (house, seed, method, latency model).
+
+SIGINT or SIGTERM sent to the process running a sweep (the driver) alone stops it cleanly:
+it ends the episodes still running (the local backend's processes, the Ray tasks and the
+Ray instance it started), keeps every row written so far and raises ``SweepInterrupted``.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import multiprocessing as mp
 import os
+import signal
 import subprocess
 import sys
+import threading
 import time
 import tomllib
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Mapping
+from contextlib import contextmanager, suppress
 from dataclasses import asdict, dataclass, field
+from multiprocessing.connection import Connection
+from multiprocessing.connection import wait as wait_for_connections
 from pathlib import Path
 from typing import Any
 
@@ -96,8 +106,14 @@ class SweepConfig:
         bad = set(self.house_options) - set(HOUSE_OPTIONS)
         if bad:
             raise SweepConfigError(f"unknown house options {sorted(bad)}; known: {HOUSE_OPTIONS}")
-        if self.time_limit_s <= 0:
-            raise SweepConfigError("time_limit_s must be > 0 seconds")
+        if not (math.isfinite(self.time_limit_s) and self.time_limit_s > 0):
+            raise SweepConfigError(f"time_limit_s must be > 0 seconds, got {self.time_limit_s}")
+        if not 0 < self.coverage_target <= 1:
+            raise SweepConfigError(f"coverage_target must be in (0, 1], got {self.coverage_target}")
+        if any(s < 0 for s in self.seeds):
+            raise SweepConfigError(f"episode seeds must be >= 0, got {list(self.seeds)}")
+        if any(isinstance(h, int) and h < 0 for h in self.houses):
+            raise SweepConfigError("house seeds must be >= 0 (or give house files in paths)")
         for latency in self.latencies:
             if latency.kind not in LATENCY_KINDS:
                 raise SweepConfigError(
@@ -390,24 +406,205 @@ def code_version() -> dict:
     return version
 
 
+# ---------------------------------------------------------------------- stopping
+class SweepInterrupted(KeyboardInterrupt):
+    """The sweep driver got SIGINT or SIGTERM: its episodes were stopped and every finished
+    row is in the results file. A KeyboardInterrupt, so that code that handles Ctrl-C
+    handles it."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+    @property
+    def exit_code(self) -> int:
+        """The shell's code for a process ended by the signal: 130 for SIGINT, 143 for
+        SIGTERM."""
+        return 128 + self.signum
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class _Stop:
+    """The signals a running sweep has received. The handler raises ``SweepInterrupted``
+    only while the driver waits for an episode (``waiting``); anywhere else (a row being
+    written, a worker starting) it records the signal, and the next ``check`` raises, so
+    that a row is never cut in two and no worker starts unseen. Later signals, while the
+    workers are being stopped, are ignored."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.waiting = False
+        self.late_rows: list[dict] = []  # rows finished as the stop came, still to write
+
+    def handle(self, signum: int, frame: object) -> None:
+        if self.signum is not None:
+            return
+        self.signum = signum
+        if self.waiting:
+            raise SweepInterrupted(signum)
+
+    def check(self) -> None:
+        if self.signum is not None:
+            raise SweepInterrupted(self.signum)
+
+    def install(self) -> None:
+        """(Re)install the handler: ``ray.init`` replaces the SIGTERM one."""
+        if threading.current_thread() is threading.main_thread():
+            for signum in STOP_SIGNALS:
+                signal.signal(signum, self.handle)
+
+
+_active_stop: _Stop | None = None  # the stop of the sweep running in this process
+
+
+@contextmanager
+def stop_on_signals() -> Iterator[_Stop]:
+    """SIGINT and SIGTERM become a clean stop of the sweep run inside (see ``_Stop``); the
+    previous handlers come back afterwards. SIGINT is handled even where the process
+    inherited it ignored (a sweep started with ``&`` from a script), so ``kill -INT`` stops
+    it as Ctrl-C stops one in a terminal. Outside the main thread signals cannot be
+    handled, and nothing is installed."""
+    global _active_stop
+    stop, outer = _Stop(), _active_stop
+    main = threading.current_thread() is threading.main_thread()
+    previous = {s: signal.getsignal(s) for s in STOP_SIGNALS} if main else {}
+    _active_stop = stop
+    try:
+        stop.install()
+        yield stop
+    finally:
+        _active_stop = outer
+        for signum, handler in previous.items():
+            signal.signal(signum, signal.SIG_DFL if handler is None else handler)
+
+
+@contextmanager
+def _interruptible() -> Iterator[None]:
+    """Where the driver blocks waiting for episodes: a stop signal raises at once."""
+    stop = _active_stop
+    if stop is None:
+        yield
+        return
+    stop.check()
+    stop.waiting = True
+    try:
+        stop.check()  # a signal between the first check and ``waiting``
+        yield
+    except KeyboardInterrupt as exc:
+        if stop.signum is None or isinstance(exc, SweepInterrupted):
+            raise
+        raise SweepInterrupted(stop.signum) from None  # ray.wait raises a bare one instead
+    finally:
+        stop.waiting = False
+
+
+def _stopping() -> bool:
+    return _active_stop is not None and _active_stop.signum is not None
+
+
+def _keep_late_row(row: dict) -> None:
+    """A row that finished as the sweep was being stopped: ``run_sweep`` writes it."""
+    if _active_stop is not None:
+        _active_stop.late_rows.append(row)
+
+
 # ---------------------------------------------------------------------- backends
+def _episode_process(job: Mapping, conn: Connection) -> None:
+    """A local worker: run one job and send its row back. SIGINT is ignored, so that Ctrl-C
+    in a terminal (sent to the whole process group) leaves the stop to the driver, which
+    ends its workers itself."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    conn.send(run_job(job))
+    conn.close()
+
+
+def _lost_row(job: Mapping, exitcode: int | None) -> dict:
+    """The row of a worker that ended without sending one (killed, out of memory)."""
+    job = dict(job)
+    how = f"by signal {-exitcode}" if exitcode is not None and exitcode < 0 else exitcode
+    error = f"the episode's worker process ended ({how}) before returning a row"
+    return {
+        "job": job,
+        "code_version": job.pop("code_version", None),
+        "threads": job.pop("threads", None),
+        "predictor": None,
+        "metrics": None,
+        "coverage": None,
+        "timing": {},
+        "error": error,
+        "traceback": None,
+    }
+
+
+def _receive(conn: Connection, proc: mp.process.BaseProcess, job: Mapping) -> dict:
+    """The row a finished worker sent (or a failed row if it sent none); reaps it."""
+    try:
+        row = conn.recv()
+    except (EOFError, OSError):
+        row = None
+    conn.close()
+    proc.join(timeout=10)  # it exits once the row is sent
+    if proc.is_alive():
+        proc.kill()
+        proc.join()
+    return row if row is not None else _lost_row(job, proc.exitcode)
+
+
+def _end_processes(procs: Iterable[mp.process.BaseProcess], grace_s: float = 5.0) -> None:
+    """SIGTERM to each live process, then SIGKILL to those still alive after ``grace_s``."""
+    procs = [p for p in procs if p.pid is not None and p.exitcode is None]
+    for p in procs:
+        p.terminate()
+    deadline = time.monotonic() + grace_s
+    for p in procs:
+        p.join(timeout=max(0.0, deadline - time.monotonic()))
+        if p.exitcode is None:
+            p.kill()
+            p.join()
+
+
 def run_local(jobs: list[dict], workers: int, address: str | None) -> Iterator[dict]:
-    """A spawn process pool, one fresh process per episode."""
+    """A fresh spawn process per episode, at most ``workers`` at a time, each sending its
+    row back through a pipe. Rows come as episodes finish. Stopped early (a stop signal,
+    an error, the caller closing the generator), it ends the episodes still running; on a
+    stop signal the rows of those that had just finished are kept."""
     if address is not None:
         raise SweepConfigError("--address is for the ray backend")
     share = max(1, (os.cpu_count() or 1) // workers)  # each episode's numeric threads
-    jobs = [{**job, "threads": share} for job in jobs]
-    with mp.get_context("spawn").Pool(workers, maxtasksperchild=1) as pool:
-        try:
-            yield from pool.imap_unordered(run_job, jobs)
-        except BaseException:
-            pool.terminate()
-            raise
+    queue = [{**job, "threads": share} for job in jobs]
+    queue.reverse()  # popped from the end: in job order
+    ctx = mp.get_context("spawn")
+    running: dict[Connection, tuple[mp.process.BaseProcess, dict]] = {}
+    try:
+        while queue or running:
+            while queue and len(running) < workers:
+                job = queue.pop()
+                reader, writer = ctx.Pipe(duplex=False)
+                proc = ctx.Process(target=_episode_process, args=(job, writer), daemon=True)
+                running[reader] = (proc, job)
+                proc.start()
+                writer.close()
+            with _interruptible():
+                ready = wait_for_connections(list(running))
+            reader = ready[0]  # one at a time: the others are still ready next time
+            yield _receive(reader, *running.pop(reader))
+    finally:
+        for reader in running:
+            if _stopping() and reader.poll():  # finished as the stop came: keep its row
+                # (none from one that ended without a row: the signal reached it too)
+                with suppress(EOFError, OSError):
+                    _keep_late_row(reader.recv())
+            reader.close()
+        _end_processes(proc for proc, _ in running.values())
 
 
 def run_ray(jobs: list[dict], workers: int, address: str | None) -> Iterator[dict]:
     """Ray tasks, each in a fresh worker process (``max_calls=1``), at most ``workers`` in
-    flight; on ``address`` (a running cluster) or a local Ray instance of ``workers`` CPUs."""
+    flight; on ``address`` (a running cluster) or a local Ray instance of ``workers`` CPUs.
+    Stopped early, it cancels the tasks in flight (keeping, on a stop signal, those that had
+    just finished) and shuts down the Ray instance it started."""
     try:
         import ray
     except ImportError as exc:
@@ -417,26 +614,36 @@ def run_ray(jobs: list[dict], workers: int, address: str | None) -> Iterator[dic
     import logging
 
     started = not ray.is_initialized()
-    if started:
-        ray.init(
-            address=address,
-            num_cpus=None if address else workers,
-            include_dashboard=False,
-            log_to_driver=False,
-            logging_level=logging.WARNING,
-            configure_logging=False,
-        )
-    task = ray.remote(num_cpus=1, max_calls=1)(run_job)
-    queue, in_flight = list(jobs), []
     try:
-        while queue or in_flight:
-            while queue and len(in_flight) < workers:
-                in_flight.append(task.remote({**queue.pop(0), "threads": 1}))  # num_cpus=1
-            done, in_flight = ray.wait(in_flight, num_returns=1)
-            yield ray.get(done[0])
+        if started:
+            ray.init(
+                address=address,
+                num_cpus=None if address else workers,
+                include_dashboard=False,
+                log_to_driver=False,
+                logging_level=logging.WARNING,
+                configure_logging=False,
+            )
+            if _active_stop is not None:
+                _active_stop.install()  # ray.init sets its own SIGTERM handler
+        task = ray.remote(num_cpus=1, max_calls=1)(run_job)
+        queue, in_flight = list(jobs), []
+        try:
+            while queue or in_flight:
+                while queue and len(in_flight) < workers:
+                    in_flight.append(task.remote({**queue.pop(0), "threads": 1}))  # num_cpus=1
+                with _interruptible():
+                    done, in_flight = ray.wait(in_flight, num_returns=1)
+                yield ray.get(done[0])
+        finally:
+            if _stopping() and in_flight:  # keep the rows of tasks finished as the stop came
+                done, in_flight = ray.wait(in_flight, num_returns=len(in_flight), timeout=0)
+                for ref in done:
+                    with suppress(Exception):  # a task that failed in Ray itself reruns
+                        _keep_late_row(ray.get(ref))
+            for ref in in_flight:  # stopped early: end what is still running
+                ray.cancel(ref, force=True)
     finally:
-        for ref in in_flight:  # interrupted: stop what is still running
-            ray.cancel(ref, force=True)
         if started:
             ray.shutdown()
 
@@ -495,7 +702,11 @@ def run_sweep(
     """Run the jobs of ``config`` not yet in ``out``'s results file; every finished episode
     is appended as it arrives. Jobs under ``measured`` latency (charged at this machine's
     wall clock) run ``measured_workers`` at a time, after the others, so that parallel
-    episodes do not slow each other's planning. Returns the rows of every job of the config."""
+    episodes do not slow each other's planning. Returns the rows of every job of the config.
+
+    SIGINT or SIGTERM (to this process alone or to its group) ends the episodes still
+    running and raises ``SweepInterrupted`` once every finished row is written; run again,
+    the sweep resumes."""
     from tqdm import tqdm
 
     if backend not in BACKENDS:
@@ -517,19 +728,34 @@ def run_sweep(
     ]
     bar = tqdm(total=len(todo), desc=f"sweep ({backend})", unit="ep", disable=not progress)
     bar.set_postfix(failed=failed, skipped=len(jobs) - len(todo))
-    try:
-        for batch, n in passes:
-            if not batch:
-                continue
-            tagged = [{**j, "code_version": version} for j in batch]
-            for row in RUNNERS[backend](tagged, n, address):
-                append_row(results, row)
-                done[job_key(row["job"])] = row
-                failed += row["error"] is not None
-                bar.update(1)
-                bar.set_postfix(failed=failed, skipped=len(jobs) - len(todo))
-    finally:
-        bar.close()
+
+    def record(row: dict) -> None:
+        nonlocal failed
+        append_row(results, row)
+        done[job_key(row["job"])] = row
+        failed += row["error"] is not None
+        bar.update(1)
+        bar.set_postfix(failed=failed, skipped=len(jobs) - len(todo))
+
+    with stop_on_signals() as stop:
+        try:
+            for batch, n in passes:
+                if not batch:
+                    continue
+                tagged = [{**j, "code_version": version} for j in batch]
+                rows = iter(RUNNERS[backend](tagged, n, address))
+                try:
+                    for row in rows:
+                        record(row)
+                        stop.check()  # a signal that came while the row was written
+                finally:  # stops the backend's workers now, not when garbage collected
+                    getattr(rows, "close", lambda: None)()
+        except SweepInterrupted:
+            for row in stop.late_rows:
+                record(row)
+            raise
+        finally:
+            bar.close()
     return SweepOutcome([done[job_key(j)] for j in jobs], len(todo), failed)
 
 
