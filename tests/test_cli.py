@@ -122,3 +122,28 @@ def test_every_subcommand_has_its_own_parser_function():
     assert len(SUBCOMMAND_PARSERS) == len(sub.choices)
     for name, parser in sub.choices.items():
         assert parser.get_default("func").__name__ == "cmd_" + name.replace("-", "_")
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"time_limit_s": -5.0}, "time_limit_s must be > 0"),
+        ({"time_limit_s": float("nan")}, "time_limit_s must be > 0"),
+        ({"coverage_target": 0.0}, r"coverage_target must be in \(0, 1\]"),
+        ({"coverage_target": 1.5}, r"coverage_target must be in \(0, 1\]"),
+        ({"seeds": [0, -1]}, "episode seeds must be >= 0"),
+        ({"houses": {"seeds": [-3]}}, "house seeds must be >= 0"),
+    ],
+)
+def test_the_sweep_config_refuses_the_same_bad_values(change, message):
+    """What the command line refuses, a sweep config given to the Python API refuses too."""
+    from scenesense_explore.runners.sweep import SweepConfig, SweepConfigError
+
+    tiny = {
+        "time_limit_s": 4.0,
+        "houses": {"seeds": [9]},
+        "latency": [{"name": "zero", "kind": "zero"}],
+        "methods": [{"name": "conservative"}],
+    }
+    with pytest.raises(SweepConfigError, match=message):
+        SweepConfig.from_dict({**tiny, **change})

@@ -208,6 +208,21 @@ def test_a_signal_while_the_driver_waits_stops_the_sweep_at_once(
     assert signal.getsignal(signal.SIGINT) is own_handlers
 
 
+def test_a_worker_that_dies_without_a_row_becomes_a_failed_row():
+    """A local worker killed outright (out of memory, say) is a failed row, not a wait for
+    ever: the sweep goes on and --retry-failed runs it again."""
+    ctx = sweep.mp.get_context("spawn")
+    reader, writer = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=os._exit, args=(3,), daemon=True)
+    proc.start()
+    writer.close()
+    job = {"name": "conservative", "house": 9, "seed": 0, "threads": 1, "code_version": None}
+    row = sweep._receive(reader, proc, job)
+    assert "worker process ended (3) before returning a row" in row["error"]
+    assert row["job"] == {"name": "conservative", "house": 9, "seed": 0}
+    assert row["metrics"] is None and not proc.is_alive()
+
+
 def _write(path: Path) -> Path:
     path.write_text(TINY_TOML)
     return path

@@ -1,5 +1,5 @@
-"""Sweeps: houses x episode seeds x methods x latency models, one process per episode, on a
-local process pool or on Ray, appended to a results file as episodes finish so that a killed
+"""Sweeps: houses x episode seeds x methods x latency models, one process per episode, on
+local worker processes or on Ray, appended to a results file as episodes finish so that a killed
 sweep resumes where it stopped and ends with the rows an uninterrupted one would have.
 
 A sweep is described by a TOML file (see ``SweepConfig.from_dict`` and
