@@ -104,6 +104,10 @@ def main(argv: list[str] | None = None) -> int:
     recorded = json.loads(GOLDEN.read_text())["metrics"]
     changed = [name for name, text in texts.items() if text != recorded.get(name)]
     print("changed: " + (", ".join(changed) if changed else "none"))
+    for name in changed:
+        before, now = json.loads(recorded.get(name, "{}")), json.loads(texts[name])
+        keys = sorted(k for k in set(before) | set(now) if before.get(k) != now.get(k))
+        print(f"  {name}: {', '.join(keys)}")
     return 1 if changed else 0
 
 

@@ -438,10 +438,13 @@ def test_a_sweep_worker_shares_one_warmed_predictor_per_checkpoint_version(tiny_
     centers = np.array([[0.0, 0.0], [0.5, 0.5]])
     votes = first.predict_windows(occ, centers, seed=5)
     assert frozen.graphs == 3  # nothing more to build inside a timed call
-    # a checkpoint rewritten on disk is another version, loaded anew; the same seed, the same votes
+    # a new description is the same version; another calibration is another, loaded anew
     update_metadata(ckpt, note="rewritten")
+    assert shared_predictor(ckpt, windows=3, k=2) is first.predictor
+    identity = {"votes": [0.0, 0.5, 1.0], "probability": [0.0, 0.5, 1.0]}
+    update_metadata(ckpt, vote_calibration=identity)
     again = shared_predictor(ckpt, windows=3, k=2)
-    assert again is not first.predictor
+    assert again is not first.predictor  # the same seed and weights: the same votes
     assert shared_predictor(ckpt, windows=1, k=2) is again  # one load per version
     np.testing.assert_array_equal(
         DiffusionSource(2, None, ckpt, windows=3).predict_windows(occ, centers, seed=5).vote,

@@ -16,6 +16,7 @@ from scenesense_explore.env.topdown import map_picture
 from scenesense_explore.houses import House, make_house, seeds_for
 from scenesense_explore.mapping import PAPER_CROP_SHAPE, MapConfig, OccupancyMap
 from scenesense_explore.metrics.coverage import CoverageTracker
+from scenesense_explore.robots import RobotSpec
 from scenesense_explore.sensors import CameraConfig, RGBDCamera
 
 ACTION_TYPES = ("velocity", "discrete", "waypoint")
@@ -51,7 +52,7 @@ class SceneSenseExploreEnv(gym.Env):
         camera: CameraConfig | None = None,
         map_config: MapConfig | None = None,
         crop_shape: tuple[int, int, int] = PAPER_CROP_SHAPE,
-        robot: RobotConfig | None = None,
+        robot: RobotConfig | RobotSpec | str | Mapping[str, Any] | None = None,
         action_type: str = "velocity",
         observations: tuple[str, ...] = OBSERVATION_KEYS,
         control_dt: float = 0.1,
@@ -74,7 +75,7 @@ class SceneSenseExploreEnv(gym.Env):
             raise ValueError(f"coverage_target must lie in (0, 1], got {coverage_target}")
         self.camera_config = camera or CameraConfig(width=128, height=128)
         self.map_config = map_config or MapConfig()
-        self.robot_config = robot or RobotConfig()
+        self.robot_config = RobotConfig.of(robot)
         self.crop_shape = tuple(int(n) for n in crop_shape)
         self.action_type = action_type
         self.observation_keys = tuple(observations)

@@ -8,7 +8,9 @@ floor and ceiling are left out, so every contact is one with a wall or furniture
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -16,21 +18,52 @@ import numpy as np
 from scenesense_explore.houses.geometry import Box
 from scenesense_explore.houses.groundtruth import GroundTruth, greedy_boxes
 from scenesense_explore.houses.house import House
+from scenesense_explore.robots import DEFAULT_ROBOT, RobotSpec, robot_preset
 
 
 @dataclass(frozen=True)
 class RobotConfig:
-    """Robot body and limits. Metres, seconds, radians, kilograms."""
+    """The simulated robot: a platform's body and limits (``spec``, a ``RobotSpec`` from
+    ``scenesense_explore.robots``) and the physics settings. Metres, seconds."""
 
-    radius: float = 0.2
-    height: float = 1.0
-    mass: float = 20.0
-    max_speed: float = 1.0  # m/s, forward or backward
-    max_turn_rate: float = 1.5  # rad/s
-    max_accel: float = 2.0  # m/s²
-    max_turn_accel: float = 4.0  # rad/s²
+    spec: RobotSpec = DEFAULT_ROBOT
     physics_dt: float = 0.02  # s per MuJoCo step
     clearance: float = 0.01  # gap between the floor and the bottom of the base
+
+    @classmethod
+    def of(cls, robot: RobotConfig | RobotSpec | str | Mapping[str, Any] | None) -> RobotConfig:
+        """A config from a config, a spec, a preset name or a mapping (see ``robot_preset``)."""
+        if isinstance(robot, RobotConfig):
+            return robot
+        return cls(spec=robot_preset(robot))
+
+    @property
+    def radius(self) -> float:
+        return self.spec.radius
+
+    @property
+    def height(self) -> float:
+        return self.spec.height
+
+    @property
+    def mass(self) -> float:
+        return self.spec.mass
+
+    @property
+    def max_speed(self) -> float:
+        return self.spec.max_speed
+
+    @property
+    def max_turn_rate(self) -> float:
+        return self.spec.max_turn_rate
+
+    @property
+    def max_accel(self) -> float:
+        return self.spec.max_accel
+
+    @property
+    def max_turn_accel(self) -> float:
+        return self.spec.max_turn_accel
 
 
 def boxes_from_voxels(gt: GroundTruth, max_height: float = 2.5) -> list[Box]:

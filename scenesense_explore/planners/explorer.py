@@ -28,6 +28,7 @@ from scenesense_explore.planners.frontiers import (
 from scenesense_explore.planners.interface import Candidate, Plan
 from scenesense_explore.planners.ompl_planner import OmplConfig, SoftCost, plan_path
 from scenesense_explore.planners.tour import MAX_TOUR, tour_first
+from scenesense_explore.robots import DEFAULT_ROBOT, RobotSpec
 
 GOAL_RULES = ("utility", "nearest", "tour")
 VIEWPOINT_RULES = ("in_sight", "nearest")
@@ -89,6 +90,23 @@ class ExplorerConfig:
     @property
     def check_radius(self) -> float:
         return self.robot_radius + self.safety_margin
+
+
+# the turn cost chosen on validation houses for the default robot (cruise 0.7 m/s, 1.5 rad/s)
+_TURN_COST_DEFAULT = ExplorerConfig.turn_cost
+_TURN_METRES_DEFAULT = DEFAULT_ROBOT.cruise_speed / DEFAULT_ROBOT.max_turn_rate
+
+
+def explorer_robot_settings(robot: RobotSpec) -> dict[str, Any]:
+    """The explorer's settings for a platform: its body (the safety margins' cylinder), and
+    a turn cost scaled with the path the robot would drive in the time a radian of turning
+    takes, relative to the default robot's (for which it was chosen)."""
+    turn_metres = robot.cruise_speed / robot.max_turn_rate
+    return {
+        "robot_radius": robot.radius,
+        "robot_height": robot.height,
+        "turn_cost": _TURN_COST_DEFAULT * turn_metres / _TURN_METRES_DEFAULT,
+    }
 
 
 class FrontierExplorer:

@@ -27,6 +27,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from scenesense_explore.robots import DEFAULT_ROBOT, RobotSpec
+
 _SUBSTEPS = 5  # integration steps per control period in the rolling rollout
 _SETTLE_STEPS = 5  # control periods without the floor after which a rolling turn is over
 _ALIGNED = 0.1  # rad: a heading error this small ends a rolling turn too
@@ -34,31 +36,23 @@ _ALIGNED = 0.1  # rad: a heading error this small ends a rolling turn too
 
 @dataclass(frozen=True)
 class FollowerConfig:
-    """Metres, metres per second, radians per second; ``max_decel`` in m/s², angles in
-    degrees."""
+    """How the follower drives the robot ``robot`` (its speed, acceleration, braking and
+    turn limits and its response time come from the platform, never from here). Metres,
+    metres per second, radians per second, angles in degrees."""
 
     lookahead: float = 0.5
-    cruise_speed: float = 0.7
-    max_turn_rate: float = 1.5
     turn_gain: float = 2.5
     arrival_tolerance: float = 0.25
     slow_down_distance: float = 0.6
     # Speed falls as cos(heading error) to this power: 3 nearly turns in place first; lower
     # values drive while turning (the braking caps still keep the robot inside the margin).
     heading_exponent: float = 3.0
-    # Braking deceleration the speed caps plan with (m/s²): below the robot's limit (2 m/s²)
-    # so that the robot can always follow the braking curve they set.
-    max_decel: float = 1.5
     # An interior vertex whose heading change exceeds this (degrees) is sharp.
     corner_angle_deg: float = 15.0
     # The lookahead point moves past a sharp vertex only once the robot is this close (m).
     corner_reach: float = 0.3
     # How far (m) the robot's centre may leave the polyline: the planner's safety margin.
     max_deviation: float = 0.08
-    # Seconds (s) from a command to the start of braking: the 0.1 s control period plus the
-    # robot's velocity tracking lag (about one 0.02 s physics step); the caps let the robot
-    # travel this long at the commanded speed before it brakes.
-    response_time: float = 0.12
     # The follower plans to keep this far (m) inside max_deviation, for what its braking
     # model leaves out (the body's velocity lags its command; it turns while it brakes).
     deviation_buffer: float = 0.005
@@ -78,16 +72,42 @@ class FollowerConfig:
     # Seconds (s) between two commands: the robot's speed and turn rate are estimated from
     # how far it moved since the last one.
     control_period: float = 0.1
-    # The robot's acceleration limits, linear (m/s²) and angular (rad/s²), for the rollout.
-    max_accel: float = 2.0
-    max_turn_accel: float = 4.0
     # Longest rollout (s) of a rolling turn; one that has not ended by then is refused.
     roll_horizon: float = 3.0
+    # The platform: cruise speed, braking deceleration the speed caps plan with (at most
+    # its acceleration limit, so it can always follow the braking curve they set), turn
+    # rate, acceleration limits for the rollout, and the response time (from a command to
+    # the start of braking: the control period plus the velocity tracking lag), which the
+    # caps let the robot travel at the commanded speed before it brakes.
+    robot: RobotSpec = DEFAULT_ROBOT
+
+    @property
+    def cruise_speed(self) -> float:
+        return self.robot.cruise_speed
+
+    @property
+    def max_turn_rate(self) -> float:
+        return self.robot.max_turn_rate
+
+    @property
+    def max_decel(self) -> float:
+        return self.robot.braking_decel
+
+    @property
+    def response_time(self) -> float:
+        return self.robot.response_time
+
+    @property
+    def max_accel(self) -> float:
+        return self.robot.max_accel
+
+    @property
+    def max_turn_accel(self) -> float:
+        return self.robot.max_turn_accel
 
     def stopping_distance(self, speed: float) -> float:
-        """Metres a robot at ``speed`` (m/s) travels before it stands: ``response_time`` at
-        that speed, then braking at ``max_decel``."""
-        return speed * self.response_time + speed**2 / (2 * self.max_decel)
+        """Metres a robot at ``speed`` (m/s) travels before it stands (``RobotSpec``)."""
+        return self.robot.stopping_distance(speed)
 
 
 class _Steer(NamedTuple):

@@ -20,15 +20,21 @@ from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from typing import Any
 
-from scenesense_explore.planners.explorer import FrontierExplorer
+from scenesense_explore.planners.explorer import FrontierExplorer, explorer_robot_settings
 from scenesense_explore.planners.interface import Planner
 from scenesense_explore.planners.predictive import PredictiveExplorer
+from scenesense_explore.robots import RobotSpec
 
 ENTRY_POINT_GROUP = "scenesense_explore.planners"
 
 _PLUGINS: dict[str, Callable[..., Planner]] = {
     "frontier": FrontierExplorer.from_settings,
     "predictive": PredictiveExplorer.from_settings,
+}
+# plugin -> the settings that fit it to a robot platform (its body for the safety margins)
+_ROBOT_SETTINGS: dict[str, Callable[[RobotSpec], dict[str, Any]]] = {
+    "frontier": explorer_robot_settings,
+    "predictive": explorer_robot_settings,
 }
 
 
@@ -84,11 +90,18 @@ METHODS: dict[str, Method] = {
 }
 
 
-def register_planner(name: str, factory: Callable[..., Planner]) -> None:
-    """Make ``factory(**settings)`` available as plugin ``name``."""
+def register_planner(
+    name: str,
+    factory: Callable[..., Planner],
+    robot_settings: Callable[[RobotSpec], dict[str, Any]] | None = None,
+) -> None:
+    """Make ``factory(**settings)`` available as plugin ``name``; ``robot_settings(spec)``,
+    if given, returns the settings that fit the plugin to a robot platform."""
     if not callable(factory):
         raise TypeError(f"planner factory for {name!r} must be callable")
     _PLUGINS[name] = factory
+    if robot_settings is not None:
+        _ROBOT_SETTINGS[name] = robot_settings
 
 
 def register_method(name: str, method: Method) -> None:
@@ -142,10 +155,16 @@ def resolve_method(
 
 
 def make_method(
-    name: str, planner: str | None = None, settings: Mapping[str, Any] | None = None
+    name: str,
+    planner: str | None = None,
+    settings: Mapping[str, Any] | None = None,
+    robot: RobotSpec | None = None,
 ) -> Planner:
-    """Build method ``name`` (optionally with another plugin or extra settings)."""
+    """Build method ``name`` (optionally with another plugin or extra settings), fitted to
+    ``robot`` where the plugin takes a robot (given settings still win)."""
     plugin, merged = resolve_method(name, planner, settings)
+    if robot is not None and plugin in _ROBOT_SETTINGS:
+        merged = {**_ROBOT_SETTINGS[plugin](robot), **merged}
     return make_planner(plugin, **merged)
 
 

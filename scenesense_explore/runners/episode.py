@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, replace
@@ -54,6 +55,7 @@ from scenesense_explore.planners import (
     seed_ompl,
     turning_arc,
 )
+from scenesense_explore.robots import DEFAULT_ROBOT, RobotSpec, robot_preset
 from scenesense_explore.runners.latency import LatencyModel
 from scenesense_explore.runners.prediction import PredictionConfig, PredictionWorker, make_source
 from scenesense_explore.sensors import CameraConfig
@@ -119,7 +121,9 @@ class EpisodeConfig:
 
     ``method`` names a preset (``scenesense_explore.planners.METHODS``); ``planner`` replaces
     its plugin and ``planner_settings`` are merged into its settings. ``run_episode`` also
-    takes a planner object directly.
+    takes a planner object directly. ``robot`` (a ``RobotSpec``, a preset name of
+    ``ROBOT_PRESETS`` or a mapping) is the platform the env simulates, the follower drives
+    (``follower.robot`` is set to it) and the method's planner keeps its margins for.
     """
 
     seed: int = 0
@@ -136,8 +140,16 @@ class EpisodeConfig:
     prediction: Mapping[str, Any] = field(default_factory=dict)  # overrides the method's
     start_pose: tuple[float, float, float] | None = None  # (x, y, yaw); None: the house's
     no_return_as_free: bool = False  # camera rays with no return mark free space (MapConfig)
+    robot: RobotSpec = DEFAULT_ROBOT
 
     def __post_init__(self) -> None:
+        robot = robot_preset(self.robot)
+        object.__setattr__(self, "robot", robot)
+        object.__setattr__(self, "follower", replace(self.follower, robot=robot))
+        if not (math.isfinite(self.time_limit_s) and self.time_limit_s > 0):
+            raise ValueError(f"time_limit_s must be > 0 seconds, got {self.time_limit_s}")
+        if not 0 < self.coverage_target <= 1:
+            raise ValueError(f"coverage_target must lie in (0, 1], got {self.coverage_target}")
         resolve_method(self.method, self.planner, self.planner_settings)  # a clear error now
         self.prediction_config()
 
@@ -176,7 +188,7 @@ def run_episode(
     cfg = config or EpisodeConfig()
     seeded = seed_ompl(cfg.seed)
     if planner is None:
-        planner = make_method(cfg.method, cfg.planner, cfg.planner_settings)
+        planner = make_method(cfg.method, cfg.planner, cfg.planner_settings, robot=cfg.robot)
     elif not isinstance(planner, Planner):
         raise TypeError(f"{type(planner).__name__} does not meet the Planner interface")
     return EpisodeRunner(house, cfg, planner, progress, on_step).run(seeded)
@@ -259,6 +271,7 @@ class EpisodeRunner:
             house=house,
             observations=("pose",),
             camera=config.camera,
+            robot=config.robot,
             render_mode="rgb_array",
             map_config=MapConfig(no_return_as_free=config.no_return_as_free),
             coverage_target=config.coverage_target,
