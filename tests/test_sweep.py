@@ -132,7 +132,8 @@ def test_the_shipped_sweep_configs_load():
 SWEEP_CONFIGS = sorted(
     path
     for path in (Path(__file__).parent.parent / "experiments").glob("*.toml")
-    if path.name != "headline.toml"  # experiments/headline.py's own format, not a sweep's
+    # experiments/headline.py's own format, and the manifest of published results
+    if path.name not in ("headline.toml", "published.toml")
 )
 
 
