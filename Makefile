@@ -3,7 +3,7 @@
 VENV := .venv
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint install
+.PHONY: demo test test-fast results lint install
 
 $(STAMP): pyproject.toml scripts/setup.sh
 	bash scripts/setup.sh
@@ -18,6 +18,11 @@ test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/python -m pytest -q
+
+# every figure the README cites, rerun into runs/results and checked against the committed
+# ones (resumes; see experiments/published.toml)
+results: $(STAMP)
+	$(VENV)/bin/scenesense-explore reproduce --out runs/results
 
 # the loop between two edits: unit and property tests of every room, no end-to-end episodes
 test-fast: $(STAMP)

@@ -581,6 +581,45 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """Rerun the published sweeps and benchmarks into a fresh folder and check them against
+    the committed results; 1 when anything disagrees."""
+    import time
+
+    from scenesense_explore.runners.reproduce import (
+        format_checks,
+        load_manifest,
+        publish,
+        reproduce,
+    )
+
+    if args.publish and args.quick:
+        raise ValueError("--publish copies whole reruns: drop --quick")
+    manifest = load_manifest(args.manifest)
+    t0 = time.perf_counter()
+    try:
+        checks = reproduce(
+            manifest,
+            args.out,
+            quick=args.quick,
+            only=args.only,
+            workers=args.workers,
+            benchmarks=not args.no_benchmarks,
+        )
+    except KeyboardInterrupt as exc:
+        command = "scenesense-explore " + " ".join(args.argv)
+        print(f"\ninterrupted: finished episodes are kept; rerun to resume:\n  {command}")
+        return getattr(exc, "exit_code", 130)
+    print(format_checks(checks))
+    print(
+        f"{len(checks)} claims checked in {time.perf_counter() - t0:.0f} s; {args.out}/check.json"
+    )
+    if args.publish:
+        written = publish(manifest, args.out, args.only)
+        print("published: " + ", ".join(str(p) for p in written))
+    return 0 if all(c.passed for c in checks) else 1
+
+
 CLI_PRESETS = ("lean", "lean-map", "paper")
 CLI_PRECISIONS = ("float32", "bfloat16")  # the predictor's PRECISIONS (a test checks)
 CLI_CALIBRATIONS = ("levels", "distance", "context")  # the predictor's CALIBRATIONS (ditto)
@@ -907,6 +946,24 @@ def _add_report_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_report)
 
 
+def _add_reproduce_parser(sub: argparse._SubParsersAction) -> None:
+    from scenesense_explore.runners.reproduce import DEFAULT_MANIFEST
+
+    p = sub.add_parser(
+        "reproduce", help="rerun every published sweep and benchmark and check the figures"
+    )
+    p.add_argument("--manifest", type=Path, default=DEFAULT_MANIFEST, help="the claims' manifest")
+    p.add_argument("--out", type=Path, default=Path("runs/results"), help="a fresh folder")
+    p.add_argument("--only", nargs="+", default=(), metavar="NAME", help="these claims only")
+    p.add_argument("--quick", action="store_true", help="a few named episodes per sweep (CI)")
+    p.add_argument("--workers", type=positive_int, default=2, help="episodes at a time")
+    p.add_argument("--no-benchmarks", action="store_true", help="sweeps only")
+    p.add_argument(
+        "--publish", action="store_true", help="copy the fresh results over the committed ones"
+    )
+    p.set_defaults(func=cmd_reproduce)
+
+
 def _add_demo_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="run the main job on the default test house")
     p.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder")
@@ -925,6 +982,7 @@ SUBCOMMAND_PARSERS = (
     _add_predict_ablation_parser,
     _add_sweep_parser,
     _add_report_parser,
+    _add_reproduce_parser,
     _add_demo_parser,
 )
 
