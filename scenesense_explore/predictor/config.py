@@ -17,9 +17,12 @@ CROP_EXTENT_M: tuple[float, float, float] = tuple(n * VOXEL_SIZE_M for n in GRID
 SAMPLERS: tuple[str, ...] = ("ddpm", "ddim", "dpmsolver++")
 # Steps used when a sampler other than the config's own is asked for without a step count.
 DEFAULT_STEPS: dict[str, int] = {"ddpm": 30, "ddim": 10, "dpmsolver++": 6}
-# Number formats of the denoiser's convolutions and matrix products (torch.autocast for
-# bfloat16; the sampler's arithmetic stays float32). On CPUs with AMX or AVX-512 BF16, such as
-# this machine's, bfloat16 runs a lean prediction about 1.6x faster; elsewhere it is emulated.
+# Number formats of the denoiser's convolutions and matrix products (a bfloat16 cast copy of
+# the weights; the sampler's arithmetic stays float32). A bfloat16 checkpoint runs bfloat16
+# only where the CPU computes it natively (AVX-512 BF16 or AMX, ``hardware.bfloat16_native``);
+# elsewhere it is emulated, about 5x slower than float32 in the planner's call on an
+# AVX2-capped host, so float32 runs there. With AVX-512 BF16 and no AMX, float32 measured
+# faster still (0.66 s against 0.95 s for the call): see benchmarks/predictor.py --compare-paths.
 PRECISIONS: tuple[str, ...] = ("float32", "bfloat16")
 PRESETS: tuple[str, ...] = ("lean", "lean-map", "paper")
 
