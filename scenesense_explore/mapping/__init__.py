@@ -8,6 +8,7 @@ from scenesense_explore.mapping.occupancy import (
     UNKNOWN,
     IntegrationStats,
     MapConfig,
+    NoiseHandling,
     OccupancyMap,
     column_states,
 )
@@ -21,6 +22,7 @@ __all__ = [
     "Costmap2D",
     "IntegrationStats",
     "MapConfig",
+    "NoiseHandling",
     "OccupancyMap",
     "PredictedLayer",
     "column_states",

@@ -6,6 +6,7 @@ lattice as the houses' ground truth, so crops and ground truth line up voxel for
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,6 +15,7 @@ from scenesense_explore.houses.groundtruth import copy_window
 from scenesense_explore.mapping.raycast import (
     depth_to_rays,
     insert_scan,
+    noisy_depth_to_rays,
     points_to_rays,
 )
 from scenesense_explore.sensors.camera import CameraConfig, Frame, pixel_directions
@@ -32,6 +34,51 @@ def column_states(states: np.ndarray) -> np.ndarray:
 
 def _logit(p: float) -> float:
     return float(np.log(p / (1 - p)))
+
+
+@dataclass(frozen=True)
+class NoiseHandling:
+    """How the map integrates a noisy depth camera (probabilities in (0, 1), metres).
+
+    Used only when the map's sensor model (``MapConfig.depth_noise`` and
+    ``depth_noise_quadratic``, which ``MapConfig.for_camera`` copies from the camera) has
+    noise; a noiseless camera keeps OctoMap's single-scan semantics exactly.
+
+    * Evidence over several scans: a hit counts ``prob_hit`` (OctoMap's default 0.7 rather
+      than the running map's 0.85) and a voxel is occupied only above ``occupied_threshold``
+      (OctoMap's ``setOccupancyThres``): 0.75 needs two hits from unknown, so one stray return
+      never blocks a path on its own, while the camera's 10 scans a second confirm a real
+      surface within 0.2 s. Clamping stays MapConfig's (0.1 / 0.9), so a voxel seen free many
+      times needs four hits to turn occupied.
+    * A known floor: returns within ``floor_sigmas`` height sigmas of the plane ``floor_z``
+      are floor (every house here stands on z = 0).
+    * Uncertain returns place no surface: where sigma exceeds ``max_hit_sigma`` (half a
+      0.1 m voxel: 2.2 m for the D435 preset), a return marks free space only, up to
+      ``free_sigmas`` sigmas short of its reading.
+    * ``snap_sigmas``: hits move that many sigmas further along their ray, into the surface.
+    """
+
+    prob_hit: float = 0.7
+    prob_miss: float = 0.4
+    occupied_threshold: float = 0.75
+    floor_z: float = 0.0  # metres
+    floor_sigmas: float = 3.0
+    max_hit_sigma: float = 0.05  # metres
+    free_sigmas: float = 3.0
+    snap_sigmas: float = 2.0
+
+    def __post_init__(self) -> None:
+        probs = (self.prob_hit, self.prob_miss, self.occupied_threshold)
+        if not all(0 < p < 1 for p in probs):
+            raise ValueError(f"noise-handling probabilities must lie in (0, 1), got {probs}")
+        if not self.prob_miss < 0.5 < self.prob_hit:
+            raise ValueError("noise handling needs prob_miss < 0.5 < prob_hit")
+        sigmas = (self.floor_sigmas, self.free_sigmas, self.snap_sigmas)
+        if min(sigmas) < 0 or not self.max_hit_sigma > 0:
+            raise ValueError(
+                f"floor/free/snap sigmas must be >= 0 and max_hit_sigma > 0 metres, got "
+                f"{sigmas} and {self.max_hit_sigma}"
+            )
 
 
 @dataclass(frozen=True)
@@ -61,6 +108,34 @@ class MapConfig:
     # mappers such as voxblox can; off: they observe nothing (OctoMap semantics)
     no_return_as_free: bool = False
     grow_margin: int = 32  # voxels added on each side when the map grows
+    # the depth sensor's noise model, sigma(z) = depth_noise z + depth_noise_quadratic z^2
+    # (metres; quadratic per metre), as ``for_camera`` copies it from the camera
+    depth_noise: float = 0.0
+    depth_noise_quadratic: float = 0.0
+    # how a noisy sensor is integrated; None: as a noiseless one (OctoMap semantics)
+    noise_handling: NoiseHandling | None = NoiseHandling()
+
+    def for_camera(self, camera: CameraConfig) -> MapConfig:
+        """This config with the camera's depth-noise model: the map then asks for evidence
+        (``noise_handling``) where the camera is noisy, and stays as it is where it is not."""
+        return dataclasses.replace(
+            self,
+            depth_noise=camera.depth_noise,
+            depth_noise_quadratic=camera.depth_noise_quadratic,
+        )
+
+    @property
+    def handles_noise(self) -> bool:
+        """Whether depth images are integrated with ``noise_handling``."""
+        noisy = self.depth_noise > 0 or self.depth_noise_quadratic > 0
+        return noisy and self.noise_handling is not None
+
+    def sensor_model(self) -> tuple[float, float, float]:
+        """The (hit, miss, occupied threshold) probabilities in effect."""
+        if self.handles_noise:
+            h = self.noise_handling
+            return h.prob_hit, h.prob_miss, h.occupied_threshold
+        return self.prob_hit, self.prob_miss, self.occupied_threshold
 
     def __post_init__(self) -> None:
         probs = (self.prob_hit, self.prob_miss, self.clamp_min, self.clamp_max)
@@ -72,6 +147,17 @@ class MapConfig:
             raise ValueError("voxel_size and max_range must be positive")
         if not 0 <= self.hit_nudge < self.voxel_size / 2:
             raise ValueError("hit_nudge must lie in [0, voxel_size / 2)")
+        if self.depth_noise < 0 or self.depth_noise_quadratic < 0:
+            raise ValueError(
+                "depth_noise and depth_noise_quadratic must be >= 0, got "
+                f"{self.depth_noise} and {self.depth_noise_quadratic}"
+            )
+        h = self.noise_handling
+        if h is not None and not self.clamp_min < h.occupied_threshold < self.clamp_max:
+            raise ValueError(
+                f"noise_handling.occupied_threshold must lie between the clamps "
+                f"({self.clamp_min}, {self.clamp_max}), got {h.occupied_threshold}"
+            )
 
 
 @dataclass(frozen=True)
@@ -93,13 +179,14 @@ class OccupancyMap:
     def __init__(self, config: MapConfig | None = None) -> None:
         self.config = config or MapConfig()
         c = self.config
+        hit, miss, threshold = c.sensor_model()
         # log-odds of a hit, of a miss, the clamps and the occupied threshold, for the kernels
         self._params = (
-            _logit(c.prob_hit),
-            _logit(c.prob_miss),
+            _logit(hit),
+            _logit(miss),
             _logit(c.clamp_min),
             _logit(c.clamp_max),
-            np.float32(_logit(c.occupied_threshold)),
+            np.float32(_logit(threshold)),
         )
         self.logodds = np.full((0, 0, 0), np.nan, dtype=np.float32)
         self.state = np.full((0, 0, 0), UNKNOWN, dtype=np.int8)  # kept in step with logodds
@@ -156,11 +243,14 @@ class OccupancyMap:
         position: np.ndarray,
         rotation: np.ndarray,
         camera: CameraConfig,
+        failed: np.ndarray | None = None,
     ) -> IntegrationStats:
         """Insert a z-depth image. Zeros are "no return": skipped, or free space out to the
-        range with ``no_return_as_free``; NaN and infinite values
-        are dropped and counted; negative depths and a wrong image shape raise ValueError
-        (and leave the map untouched)."""
+        range with ``no_return_as_free``, except the pixels ``failed`` (H, W) flags as sensor
+        failures (nearer than the minimum range, dropouts), which never mark free space; NaN
+        and infinite values are dropped and counted; negative depths and a wrong image shape
+        raise ValueError (and leave the map untouched). With a noisy sensor model the
+        returns go through ``noise_handling`` (see NoiseHandling)."""
         depth = np.asarray(depth)
         if depth.shape != (camera.height, camera.width):
             raise ValueError(
@@ -173,16 +263,37 @@ class OccupancyMap:
         if rotation.shape != (3, 3) or not np.isfinite(rotation).all():
             raise ValueError("rotation must be a finite 3 x 3 matrix")
         origin = self._check_origin(position)
-        rays = depth_to_rays(
+        c = self.config
+        if failed is not None:
+            failed = np.asarray(failed, dtype=bool)
+            if failed.shape != depth.shape:
+                raise ValueError(f"failed mask has shape {failed.shape}, expected {depth.shape}")
+            failed = failed.reshape(-1) if failed.any() else None
+        common = (
             np.ascontiguousarray(depth),
             *pixel_directions(camera),
             rotation,
             origin,
-            self.config.max_range,
+            c.max_range,
             self.voxel_size,
-            self.config.hit_nudge,
-            self.config.no_return_as_free,
+            c.hit_nudge,
+            c.no_return_as_free,
+            failed,
         )
+        if c.handles_noise:
+            h = c.noise_handling
+            noise = (
+                float(c.depth_noise),
+                float(c.depth_noise_quadratic),
+                float(h.max_hit_sigma),
+                float(h.free_sigmas),
+                float(h.floor_z),
+                float(h.floor_sigmas),
+                float(h.snap_sigmas),
+            )
+            rays = noisy_depth_to_rays(*common, noise)
+        else:
+            rays = depth_to_rays(*common)
         if rays[-1]:
             raise ValueError(f"depth image has {rays[-1]} negative values; expected metres >= 0")
         return self._insert(origin, *rays)
@@ -212,8 +323,10 @@ class OccupancyMap:
         return IntegrationStats(len(ends), dropped, traced, hits, misses, new, new_keys)
 
     def integrate(self, frame: Frame) -> IntegrationStats:
-        """Insert a camera frame."""
-        return self.integrate_depth(frame.depth, frame.position, frame.rotation, frame.config)
+        """Insert a camera frame (its failed pixels never mark free space)."""
+        return self.integrate_depth(
+            frame.depth, frame.position, frame.rotation, frame.config, frame.failed
+        )
 
     # ------------------------------------------------------------------ queries
     def states(self) -> tuple[np.ndarray, np.ndarray]:

@@ -211,13 +211,14 @@ def _rays(ends, keys, is_hit, r, origin, voxel):  # pragma: no cover - numba
 
 @numba.njit(cache=True)
 def depth_to_rays(
-    depth, dirs, norms, rot, origin, max_range, voxel, nudge, miss_free=False
+    depth, dirs, norms, rot, origin, max_range, voxel, nudge, miss_free=False, failed=None
 ):  # pragma: no cover
     """Rays of the returns of a z-depth image: endpoints (truncated at max_range; hits moved
     ``nudge`` metres into their surface), endpoint keys, hit flags, the key box (sensor
     included), and the numbers of NaN/inf pixels (dropped) and of negative ones. ``dirs`` are
     the camera-frame pixel directions and ``norms`` their lengths. Zero depth is "no return":
-    skipped, or with ``miss_free`` a ray of free space out to ``max_range``."""
+    skipped, or with ``miss_free`` a ray of free space out to ``max_range``, except where the
+    flat bool array ``failed`` (if given) flags the pixel as a sensor failure."""
     flat = depth.reshape(-1)
     ends, keys, is_hit = _ray_arrays(flat.size)
     r = dropped = negative = 0
@@ -230,7 +231,7 @@ def depth_to_rays(
             negative += 1
             continue
         if d == 0:
-            if not miss_free:
+            if not miss_free or (failed is not None and failed[p]):
                 continue
             d = (max_range + voxel) / norms[p]  # past the range: free up to it, no hit
         cx, cy, cz = dirs[p, 0] * d, dirs[p, 1] * d, dirs[p, 2] * d
@@ -238,6 +239,103 @@ def depth_to_rays(
         y = rot[1, 0] * cx + rot[1, 1] * cy + rot[1, 2] * cz
         z = rot[2, 0] * cx + rot[2, 1] * cy + rot[2, 2] * cz
         ray = _end_of(x, y, z, d * norms[p], origin, max_range, voxel, nudge)
+        _store(r, ray, ends, keys, is_hit)
+        r += 1
+    return (*_rays(ends, keys, is_hit, r, origin, voxel), dropped, negative)
+
+
+@numba.njit(cache=True)
+def noisy_depth_to_rays(
+    depth, dirs, norms, rot, origin, max_range, voxel, nudge, miss_free, failed, noise
+):  # pragma: no cover - numba
+    """As ``depth_to_rays`` for a camera whose z-depth reading z has standard deviation
+    sigma(z) = lin z + quad z^2; ``noise`` = (lin, quad, max_hit_sigma, free_sigmas, floor_z,
+    floor_sigmas, snap_sigmas), lengths in metres.
+
+    * A return whose sigma exceeds ``max_hit_sigma`` is too uncertain to place a surface: it
+      marks free space only, up to ``free_sigmas`` sigmas short of the reading (OctoMap's
+      max-range truncation, with the range set by the noise).
+    * A return within ``floor_sigmas`` sigmas (of its height, sigma times the ray's vertical
+      slope) of the known floor plane ``floor_z`` is floor: it is moved straight down into
+      the floor slab, so noise never lifts the floor into the first layer of air.
+    * Other returns move ``snap_sigmas`` sigmas further along their ray (beyond ``nudge``),
+      so that short readings rarely land in the free voxel in front of a surface."""
+    lin, quad, max_hit_sigma, free_sigmas, floor_z, floor_sigmas, snap_sigmas = noise
+    flat = depth.reshape(-1)
+    ends, keys, is_hit = _ray_arrays(flat.size)
+    r = dropped = negative = 0
+    for p in range(flat.size):
+        d = flat[p]
+        if d != d or d == np.inf or d == -np.inf:
+            dropped += 1
+            continue
+        if d < 0:
+            negative += 1
+            continue
+        reading = True
+        if d == 0:
+            if not miss_free or (failed is not None and failed[p]):
+                continue
+            d = (max_range + voxel) / norms[p]  # past the range: free up to it, no hit
+            reading = False
+        sigma = lin * d + quad * d * d if reading else 0.0
+        cx, cy, cz = dirs[p, 0], dirs[p, 1], dirs[p, 2]
+        ux = rot[0, 0] * cx + rot[0, 1] * cy + rot[0, 2] * cz  # world offset per metre of depth
+        uy = rot[1, 0] * cx + rot[1, 1] * cy + rot[1, 2] * cz
+        uz = rot[2, 0] * cx + rot[2, 1] * cy + rot[2, 2] * cz
+        if reading and sigma > max_hit_sigma:
+            d = d - free_sigmas * sigma  # the part of the ray surely in front of the surface
+            if d <= 0:
+                continue
+            x, y, z = ux * d + origin[0], uy * d + origin[1], uz * d + origin[2]
+            ray = (
+                x,
+                y,
+                z,
+                int(np.floor(x / voxel)),
+                int(np.floor(y / voxel)),
+                int(np.floor(z / voxel)),
+                False,
+            )
+            if d * norms[p] > max_range:
+                ray = _end_of(ux * d, uy * d, uz * d, d * norms[p], origin, max_range, voxel, 0.0)
+            _store(r, ray, ends, keys, is_hit)
+            r += 1
+            continue
+        height = origin[2] + uz * d
+        if (
+            reading
+            and d * norms[p] <= max_range
+            and height - floor_z < floor_sigmas * sigma * abs(uz)
+        ):
+            x, y, z = ux * d + origin[0], uy * d + origin[1], floor_z - nudge
+            ray = (
+                x,
+                y,
+                z,
+                int(np.floor(x / voxel)),
+                int(np.floor(y / voxel)),
+                int(np.floor(z / voxel)),
+                True,
+            )
+            _store(r, ray, ends, keys, is_hit)
+            r += 1
+            continue
+        dist = d * norms[p]
+        extra = nudge + snap_sigmas * sigma * norms[p]  # metres along the ray
+        ray = _end_of(ux * d, uy * d, uz * d, dist, origin, max_range, voxel, 0.0)
+        if dist <= max_range and extra > 0.0:
+            s = 1.0 + extra / dist
+            x, y, z = ux * d * s + origin[0], uy * d * s + origin[1], uz * d * s + origin[2]
+            ray = (
+                x,
+                y,
+                z,
+                int(np.floor(x / voxel)),
+                int(np.floor(y / voxel)),
+                int(np.floor(z / voxel)),
+                True,
+            )
         _store(r, ray, ends, keys, is_hit)
         r += 1
     return (*_rays(ends, keys, is_hit, r, origin, voxel), dropped, negative)

@@ -112,9 +112,15 @@ class CameraConfig:
     ray meets nothing within ``max_range`` (of z-depth) reads 0.0, the documented
     "no return" sentinel (never NaN).
 
-    Noise models (off by default, seeded by the caller's generator): ``depth_noise`` is the
-    standard deviation of multiplicative Gaussian noise (sigma = depth_noise * depth, as for
-    stereo and structured-light sensors); ``dropout`` is the probability that a pixel returns 0.
+    A surface nearer than ``min_range`` (z-depth; stereo cameras cannot match so close) reads
+    0 as well, and the frame flags such pixels as failed (``Frame.failed``): a map never takes
+    them for empty space.
+
+    Noise models (off by default, seeded by the caller's generator): Gaussian z-depth noise of
+    standard deviation sigma(z) = depth_noise * z + depth_noise_quadratic * z^2, the linear
+    term for a share of the depth, the quadratic one (per metre) for stereo cameras, whose
+    error grows with the square of the distance (z^2 / (focal x baseline) x disparity error);
+    ``dropout`` is the probability that a pixel returns 0 (flagged failed, too).
     """
 
     width: int = 256
@@ -125,16 +131,42 @@ class CameraConfig:
     max_range: float = 6.0
     depth_noise: float = 0.0
     dropout: float = 0.0
+    min_range: float = 0.0  # metres of z-depth
+    depth_noise_quadratic: float = 0.0  # per metre: sigma = depth_noise_quadratic * z^2
 
     def __post_init__(self) -> None:
         if self.width < 1 or self.height < 1:
             raise ValueError(f"camera resolution must be positive, got {self.width}x{self.height}")
         if not 1.0 <= self.hfov_deg <= 170.0:
-            raise ValueError(f"hfov_deg must lie in 1..170, got {self.hfov_deg}")
+            raise ValueError(f"hfov_deg must lie in 1..170 degrees, got {self.hfov_deg}")
         if not self.max_range > 0:
             raise ValueError(f"max_range must be positive, got {self.max_range}")
-        if self.depth_noise < 0 or not 0 <= self.dropout < 1:
-            raise ValueError("depth_noise must be >= 0 and dropout in [0, 1)")
+        if not 0 <= self.min_range < self.max_range:
+            raise ValueError(
+                f"min_range must lie in [0, max_range = {self.max_range}) metres, got "
+                f"{self.min_range}: the range cannot be below the minimum range"
+            )
+        if self.depth_noise < 0 or self.depth_noise_quadratic < 0:
+            raise ValueError(
+                "depth_noise and depth_noise_quadratic must be >= 0, got "
+                f"{self.depth_noise} and {self.depth_noise_quadratic}"
+            )
+        if not 0 <= self.dropout < 1:
+            raise ValueError(f"dropout must lie in [0, 1), got {self.dropout}")
+
+    @property
+    def vfov_deg(self) -> float:
+        """Vertical field of view in degrees, from the pinhole model and the image aspect."""
+        return math.degrees(2 * math.atan(self.height / 2 / self.focal))
+
+    @property
+    def noisy(self) -> bool:
+        """Whether depth readings carry Gaussian noise."""
+        return self.depth_noise > 0 or self.depth_noise_quadratic > 0
+
+    def depth_sigma(self, z):
+        """Standard deviation (metres) of a z-depth reading at true z-depth ``z`` (metres)."""
+        return self.depth_noise * z + self.depth_noise_quadratic * z * z
 
     @property
     def focal(self) -> float:
@@ -180,6 +212,10 @@ class Frame:
     position: np.ndarray  # (3,) camera centre in the world, metres
     rotation: np.ndarray  # (3, 3) world-from-camera
     config: CameraConfig
+    # (H, W) bool: pixels that read 0 because the sensor failed (a surface nearer than
+    # min_range, a dropout, noise past the range), not because nothing lies within range; a
+    # real driver cannot tell these apart, the simulation can. None: no such pixel.
+    failed: np.ndarray | None = None
 
     def points(self) -> tuple[np.ndarray, np.ndarray]:
         """World coordinates (N, 3) of every pixel with a return, and their colours (N, 3)."""
@@ -245,14 +281,37 @@ class RGBDCamera:
         )
         shape = (cfg.height, cfg.width)
         depth = depth.reshape(shape)
-        if rng is not None and (cfg.depth_noise > 0 or cfg.dropout > 0):
-            depth = self._add_noise(depth, rng)
-        return Frame(rgb.reshape(*shape, 3), depth, position, rotation, cfg)
+        failed = None
+        if cfg.min_range > 0:
+            failed = (depth > 0) & (depth < cfg.min_range)
+            depth[failed] = 0.0
+        if rng is not None and (cfg.noisy or cfg.dropout > 0):
+            depth, failed = self._add_noise(depth, rng, failed)
+        if failed is not None and not failed.any():
+            failed = None
+        return Frame(rgb.reshape(*shape, 3), depth, position, rotation, cfg, failed)
 
-    def _add_noise(self, depth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def _add_noise(
+        self, depth: np.ndarray, rng: np.random.Generator, failed: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Noisy depth and the failed pixels. Draws, in this order, one standard normal per
+        pixel (when noisy) and one uniform per pixel (when dropping out) from ``rng``: the
+        env passes its own seeded generator, so a seed fixes every frame."""
         cfg = self.config
-        noisy = depth * (1 + cfg.depth_noise * rng.standard_normal(depth.shape, np.float32))
-        noisy = np.where((depth > 0) & (noisy > 0) & (noisy <= cfg.max_range), noisy, 0.0)
+        failed = np.zeros(depth.shape, dtype=bool) if failed is None else failed
+        noisy = depth
+        if cfg.noisy:
+            n = rng.standard_normal(depth.shape, np.float32)
+            if cfg.depth_noise_quadratic == 0:
+                noisy = depth * (1 + cfg.depth_noise * n)
+            else:
+                noisy = depth * (1 + (cfg.depth_noise + cfg.depth_noise_quadratic * depth) * n)
+            lost = (depth > 0) & ~((noisy >= cfg.min_range) & (noisy > 0))
+            lost |= (depth > 0) & (noisy > cfg.max_range)
+            noisy = np.where((depth > 0) & ~lost, noisy, 0.0)
+            failed |= lost
         if cfg.dropout > 0:
-            noisy[rng.random(depth.shape) < cfg.dropout] = 0.0
-        return noisy.astype(np.float32)
+            drop = rng.random(depth.shape) < cfg.dropout
+            noisy = np.where(drop, 0.0, noisy)
+            failed |= drop
+        return noisy.astype(np.float32), failed
