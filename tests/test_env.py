@@ -115,6 +115,9 @@ def test_collision_counted_when_driving_into_a_wall():
         *_, reward, term, trunc, info = env.step(np.array([1.0, 0.0], np.float32))
     assert info["collisions"] >= 1 and info["collision_time_s"] > 0.5
     assert reward < 0, "pressing against a wall costs reward"
+    # each contact's onset speed: the first at cruise into the wall, later ones pressing
+    speeds = info["impact_speeds"]
+    assert len(speeds) == info["collisions"] and 0.5 < speeds[0] <= 1.0 + 1e-6
     px, py, _ = info["pose"]
     # the robot never passes through: its centre stays a radius away from every wall box
     for b in walls:
@@ -129,6 +132,7 @@ def test_no_collision_when_turning_in_free_space():
     for _ in range(40):
         *_, info = env.step(np.array([0.0, 1.0], np.float32))
     assert info["collisions"] == 0 and info["collision_time_s"] == 0
+    assert info["impact_speeds"] == ()
 
 
 def test_discrete_actions_move_as_documented():

@@ -129,6 +129,19 @@ def test_clearance_figures_of_a_scripted_recorder():
     assert m["min_clearance_m"] is None and m["margin_time_s"] == 0.0
 
 
+def test_collision_figures_as_the_field_reports_them():
+    rec = record([0.3] * 4, xs=[0.0, 0.3, 0.6, 0.9])
+    m = rec.summary()
+    assert m["collision_free"] and m["impact_speed_max_mps"] is None
+    assert m["impact_speed_mean_mps"] is None
+    info = {"sim_time_s": 0.4, "coverage": 0.0, "floor_area_m2": 0.0, "pose": (0.9, 0.0, 0.0)}
+    info |= {"collisions": 2, "collision_time_s": 0.3, "impact_speeds": (1.2, 0.4)}
+    rec.step(info, 0.0, waiting=False)
+    m = rec.summary()
+    assert not m["collision_free"] and m["collisions"] == 2
+    assert m["impact_speed_max_mps"] == 1.2 and m["impact_speed_mean_mps"] == pytest.approx(0.8)
+
+
 def test_constant_ratio_gives_that_ratio_with_a_zero_width_interval():
     old = np.random.default_rng(0).uniform(1, 5, 20)
     assert paired_ratio_ci(2 * old, old) == (2.0, 2.0, 2.0)

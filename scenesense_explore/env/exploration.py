@@ -313,6 +313,7 @@ class SceneSenseExploreEnv(gym.Env):
             "new_volume_m3": new_volume,
             "collisions": self.collisions,
             "collision_time_s": self.collision_time,
+            "impact_speeds": tuple(self.robot.impact_speeds),
             "pose": self.pose.copy(),
             "sim_time_s": self.sim_time,
             "house": self.house.name,

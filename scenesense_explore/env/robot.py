@@ -136,11 +136,13 @@ class Robot:
             raise RuntimeError("every geom but the robot's base must belong to the world body")
         self.command = np.zeros(2)  # current (linear, angular) command after rate limits
         self.touching = False  # in contact at the end of the last physics step
+        self.impact_speeds: list[float] = []  # m/s at the onset of each contact, this episode
 
     def reset(self, pose: np.ndarray) -> None:
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:3] = pose
         self.command[:] = 0
+        self.impact_speeds = []
         mujoco.mj_forward(self.model, self.data)
         self.touching = self.in_contact()
 
@@ -163,7 +165,8 @@ class Robot:
     def step(self, linear: float, angular: float, duration: float) -> tuple[float, int, float]:
         """Track a body-frame velocity command for ``duration`` seconds, rounded to whole
         physics steps (at least one); returns the seconds spent in contact with the house, the
-        number of contacts that began, and the seconds actually simulated."""
+        number of contacts that began (each one's speed just before it, in ``impact_speeds``),
+        and the seconds actually simulated."""
         cfg = self.config
         v_goal = min(max(float(linear), -cfg.max_speed), cfg.max_speed)
         w_goal = min(max(float(angular), -cfg.max_turn_rate), cfg.max_turn_rate)
@@ -177,11 +180,14 @@ class Robot:
             w += min(max(w_goal - w, -dw), dw)
             yaw = qpos[2]
             ctrl[0], ctrl[1], ctrl[2] = v * math.cos(yaw), v * math.sin(yaw), w
+            before = self.speed
             mujoco.mj_step(self.model, self.data)
             touching = bool(self.data.ncon) and self.in_contact()
             if touching:
                 contact_s += cfg.physics_dt
-                onsets += not self.touching
+                if not self.touching:
+                    onsets += 1
+                    self.impact_speeds.append(before)
             self.touching = touching
         self.command[:] = (v, w)
         return contact_s, onsets, n_steps * cfg.physics_dt

@@ -28,6 +28,7 @@ class EpisodeRecorder:
     waiting: list[bool] = field(default_factory=list)
     collisions: int = 0
     collision_time_s: float = 0.0
+    impact_speeds: tuple[float, ...] = ()  # m/s at the onset of each contact
     plans: list[dict] = field(default_factory=list)
     min_stop_s: float = 0.3  # shorter slow-downs are not stops (SceneSense-style pauses)
     spinning: list[bool] = field(default_factory=list)  # the initial spin-in-place at the start
@@ -49,6 +50,7 @@ class EpisodeRecorder:
         self.spinning.append(bool(spinning))
         self.collisions = int(info["collisions"])
         self.collision_time_s = float(info["collision_time_s"])
+        self.impact_speeds = tuple(info.get("impact_speeds", ()))
 
     def set_obstacles(
         self, box_lo: np.ndarray, box_hi: np.ndarray, radius: float, margin: float
@@ -143,6 +145,13 @@ class EpisodeRecorder:
                 ),
                 "collisions": self.collisions,
                 "collision_time_s": self.collision_time_s,
+                # the field's figures: speed at the onset of each contact, and whether the
+                # episode had none (its mean over episodes is the collision-free share)
+                "collision_free": self.collisions == 0,
+                "impact_speed_max_mps": max(self.impact_speeds, default=None),
+                "impact_speed_mean_mps": (
+                    float(np.mean(self.impact_speeds)) if self.impact_speeds else None
+                ),
             }
         )
         compute = np.array([p["compute_s"] for p in self.plans]) * 1e3

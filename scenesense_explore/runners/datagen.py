@@ -19,12 +19,14 @@ import numpy as np
 from scenesense_explore.houses import GENERATORS, generate_house, make_house, seeds_for, split_of
 from scenesense_explore.mapping import PAPER_CROP_SHAPE
 from scenesense_explore.predictor.data import write_shard
+from scenesense_explore.robots import DEFAULT_ROBOT, RobotSpec, robot_preset
 from scenesense_explore.runners.episode import (
     EpisodeConfig,
     LatencyModel,
     LoopConfig,
     run_episode,
 )
+from scenesense_explore.sensors import CameraConfig
 
 # name -> (method, loop kind): the planners whose partial maps datagen records
 DATAGEN_POLICIES: dict[str, tuple[str, str]] = {
@@ -52,8 +54,11 @@ class DatagenConfig:
     house_files: tuple[str, ...] = ()  # meshes or floor plans instead of the split's houses
     house_options: Mapping[str, Any] = field(default_factory=dict)  # make_house options
     policies: tuple[str, ...] = ("conservative",)  # DATAGEN_POLICIES, taking turns by house
+    robot: RobotSpec = DEFAULT_ROBOT  # the platform the episodes drive (a spec or preset name)
+    camera: CameraConfig | None = None  # the sensor (None: the episodes' default camera)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "robot", robot_preset(self.robot))
         if self.generator not in GENERATORS:
             raise ValueError(f"generator must be one of {tuple(GENERATORS)}")
         unknown = [p for p in self.policies if p not in DATAGEN_POLICIES]
@@ -133,6 +138,8 @@ def generate(cfg: DatagenConfig, out: Path, progress: bool = True) -> list[Path]
             latency=LatencyModel("zero"),
             time_limit_s=cfg.episode_time_s,
             coverage_target=1.0,
+            robot=cfg.robot,
+            **({} if cfg.camera is None else {"camera": cfg.camera}),
         )
         if cfg.house_files:
             house = make_house(spec, **cfg.house_options)

@@ -33,6 +33,7 @@ from scenesense_explore.runners.sweep import (
     RESULTS_FILE,
     SweepConfig,
     SweepConfigError,
+    job_condition,
     job_key,
     latest_rows,
     read_rows,
@@ -169,7 +170,7 @@ def compare_sweep(
             if changed:
                 differing.append(f"{_describe(row['job'])}: {', '.join(changed[:6])}")
         else:
-            measured.setdefault(row["job"]["latency_model"], []).append((row, new))
+            measured.setdefault(job_condition(row["job"]), []).append((row, new))
     ratios = {}
     for model, pairs in measured.items():
         for method, (before, now) in _measured_ratios(config, pairs).items():

@@ -76,9 +76,48 @@ class LatencySpec:
 
 
 @dataclass(frozen=True)
+class RegimeSpec:
+    """A named robot platform (``[[robot]]``: a ``ROBOT_PRESETS`` name) or sensor
+    (``[[sensor]]``: a ``CAMERA_PRESETS`` name) of a sweep, with custom ``values``."""
+
+    name: str
+    preset: str
+    values: Mapping[str, Any] = field(default_factory=dict)
+
+    def robot(self) -> dict:
+        from scenesense_explore.robots import robot_preset
+
+        return robot_preset(self.preset, **self.values).to_dict()
+
+    def camera(self) -> dict:
+        from scenesense_explore.sensors import camera_preset
+
+        return asdict(camera_preset(self.preset, **self.values))
+
+
+def _regimes(entries: Iterable[Mapping[str, Any]], table: str, default: str) -> tuple:
+    out = []
+    for entry in entries:
+        values = dict(entry)
+        if "name" not in values:
+            raise SweepConfigError(f"every [[{table}]] needs a name")
+        name, preset = values.pop("name"), values.pop("preset", default)
+        out.append(RegimeSpec(name, preset, values))
+    return tuple(out)
+
+
+def job_condition(job: Mapping) -> str:
+    """What a job is compared under: its robot, sensor and latency model names (the
+    latency model alone in a sweep without robot or sensor axes)."""
+    parts = [job[axis]["name"] for axis in ("robot", "sensor") if axis in job]
+    return "_".join([*parts, job.get("latency_model") or "default"])
+
+
+@dataclass(frozen=True)
 class SweepConfig:
     """Houses (procedural seeds or mesh paths) x episode ``seeds`` x ``methods`` x
-    ``latencies``. Seconds."""
+    ``latencies``, and optionally x ``robots`` x ``sensors`` (regimes: without them every
+    job runs the default robot and the episodes' default camera). Seconds."""
 
     houses: tuple[int | str, ...]
     seeds: tuple[int, ...]
@@ -90,6 +129,8 @@ class SweepConfig:
     loop: Mapping[str, Any] = field(default_factory=dict)  # every method's, under its own
     planner: Mapping[str, Any] = field(default_factory=dict)  # planner settings for all
     house_options: Mapping[str, Any] = field(default_factory=dict)  # for house files
+    robots: tuple[RegimeSpec, ...] = ()
+    sensors: tuple[RegimeSpec, ...] = ()
 
     def __post_init__(self) -> None:
         names = [m.name for m in self.methods]
@@ -98,6 +139,15 @@ class SweepConfig:
                 raise SweepConfigError(f"a sweep needs at least one {what}")
             if len(set(values)) != len(values):
                 raise SweepConfigError(f"{what} names must be unique, got {values}")
+        for what, axis in (("robot", self.robots), ("sensor", self.sensors)):
+            values = [r.name for r in axis]
+            if len(set(values)) != len(values) or any("_" in v for v in values):
+                raise SweepConfigError(f"{what} names must be unique, without '_': {values}")
+            for regime in axis:
+                try:
+                    regime.robot() if what == "robot" else regime.camera()
+                except (ValueError, TypeError) as exc:
+                    raise SweepConfigError(f"[[{what}]] {regime.name!r}: {exc}") from exc
         if not self.houses or not self.seeds:
             raise SweepConfigError("a sweep needs at least one house and one seed")
         for ref in [self.reference, *(m.reference for m in self.methods)]:
@@ -157,11 +207,13 @@ class SweepConfig:
         [planner]                   # planner settings for every method
         [[latency]]                 # name, kind, planning_s, prediction_s
         [[methods]]                 # name, method, planner, settings, loop, prediction
+        [[robot]]                   # optional: name, preset (ROBOT_PRESETS), custom values
+        [[sensor]]                  # optional: name, preset (CAMERA_PRESETS), custom values
         """
         from scenesense_explore.houses import seeds_for
 
         known = {"time_limit_s", "coverage_target", "reference", "seeds", "houses", "loop"}
-        known |= {"planner", "latency", "methods"}
+        known |= {"planner", "latency", "methods", "robot", "sensor"}
         unknown = set(data) - known
         if unknown:
             raise SweepConfigError(f"unknown sweep config keys {sorted(unknown)}")
@@ -197,24 +249,45 @@ class SweepConfig:
             loop=data.get("loop", {}),
             planner=data.get("planner", {}),
             house_options=options,
+            robots=_regimes(data.get("robot", []), "robot", "default"),
+            sensors=_regimes(data.get("sensor", []), "sensor", "ideal"),
         )
 
     def to_dict(self) -> dict:
-        """The config as plain JSON (what the results folder records)."""
-        return json.loads(json.dumps(asdict(self)))
+        """The config as plain JSON (what the results folder records; the robot and sensor
+        axes only where the sweep has them, so older folders still match their configs)."""
+        data = json.loads(json.dumps(asdict(self)))
+        for axis in ("robots", "sensors"):
+            if not data[axis]:
+                del data[axis]
+        return data
 
     def jobs(self) -> list[dict]:
-        """Every episode of the sweep, latency models outermost so each model's results
-        arrive together."""
+        """Every episode of the sweep, conditions (robot, sensor, latency model) outermost so
+        each condition's results arrive together."""
         return [
-            self._job(house, seed, method, latency)
+            self._job(house, seed, method, latency, robot, sensor)
+            for robot in self.robots or (None,)
+            for sensor in self.sensors or (None,)
             for latency in self.latencies
             for house in self.houses
             for seed in self.seeds
             for method in self.methods
         ]
 
-    def _job(self, house: int | str, seed: int, method: MethodSpec, latency: LatencySpec):
+    def conditions(self) -> list[str]:
+        """The sweep's conditions in job order (see ``job_condition``)."""
+        return list(dict.fromkeys(job_condition(j) for j in self.jobs()))
+
+    def _job(
+        self,
+        house: int | str,
+        seed: int,
+        method: MethodSpec,
+        latency: LatencySpec,
+        robot: RegimeSpec | None = None,
+        sensor: RegimeSpec | None = None,
+    ) -> dict:
         from scenesense_explore.planners import METHODS
 
         predicts = method.method in METHODS and (
@@ -223,7 +296,7 @@ class SweepConfig:
         prediction = dict(method.prediction) if predicts else {}
         if predicts and latency.kind == "fixed" and latency.prediction_s is not None:
             prediction = {"fixed_latency_s": latency.prediction_s, **prediction}
-        return {
+        job = {
             "name": method.name,
             "house": house,
             "seed": seed,
@@ -238,6 +311,11 @@ class SweepConfig:
             "coverage_target": self.coverage_target,
             "house_options": dict(self.house_options) if isinstance(house, str) else {},
         }
+        if robot is not None:  # only with a robot axis: older sweeps keep their job keys
+            job["robot"] = {"name": robot.name, "spec": robot.robot()}
+        if sensor is not None:
+            job["sensor"] = {"name": sensor.name, "camera": sensor.camera()}
+        return job
 
 
 def _merge(base: Mapping, over: Mapping) -> dict:
@@ -258,9 +336,9 @@ def job_key(job: Mapping) -> str:
 
 
 def row_key(row: Mapping) -> tuple:
-    """(house, seed, method, latency model) of a results row."""
+    """(house, seed, method, condition) of a results row (``job_condition``)."""
     job = row["job"]
-    return (job["house"], job["seed"], job.get("name", job["method"]), job.get("latency_model"))
+    return (job["house"], job["seed"], job.get("name", job["method"]), job_condition(job))
 
 
 def episode_config(job: Mapping):
@@ -268,6 +346,15 @@ def episode_config(job: Mapping):
     from scenesense_explore.runners.latency import LatencyModel
 
     loop = {k: tuple(v) if isinstance(v, list) else v for k, v in job.get("loop", {}).items()}
+    regime: dict[str, Any] = {}
+    if "robot" in job:
+        from scenesense_explore.robots import RobotSpec
+
+        regime["robot"] = RobotSpec(**job["robot"]["spec"])
+    if "sensor" in job:
+        from scenesense_explore.sensors import CameraConfig
+
+        regime["camera"] = CameraConfig(**job["sensor"]["camera"])
     return EpisodeConfig(
         seed=job["seed"],
         method=job["method"],
@@ -278,6 +365,7 @@ def episode_config(job: Mapping):
         time_limit_s=job["time_limit_s"],
         coverage_target=job.get("coverage_target", EpisodeConfig.coverage_target),
         prediction=job.get("prediction", {}),
+        **regime,
     )
 
 
@@ -780,6 +868,8 @@ def load_results(folder: str | Path) -> tuple[SweepConfig, list[dict]]:
         latencies=tuple(LatencySpec(**x) for x in data["latencies"]),
         **{k: data[k] for k in ("time_limit_s", "coverage_target", "reference", "loop")},
         **{k: data[k] for k in ("planner", "house_options")},
+        robots=tuple(RegimeSpec(**r) for r in data.get("robots", [])),
+        sensors=tuple(RegimeSpec(**r) for r in data.get("sensors", [])),
     )
     done = latest_rows(read_rows(folder / RESULTS_FILE))
     return config, [done[job_key(j)] for j in config.jobs() if job_key(j) in done]

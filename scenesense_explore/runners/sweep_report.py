@@ -1,6 +1,6 @@
 """A sweep's report: ``report.md`` with means and 95 % bootstrap intervals per method and
-latency model, paired differences against each method's reference, plots, and
-``summary.json`` (the figures the headline experiment reads)."""
+condition (latency model; robot and sensor in a sweep with those axes), paired differences
+against each method's reference, plots, and ``summary.json``."""
 
 from __future__ import annotations
 
@@ -11,14 +11,17 @@ from pathlib import Path
 import numpy as np
 
 from scenesense_explore.metrics import COVERAGE_LEVELS, bootstrap_mean_ci, paired_difference_ci
-from scenesense_explore.runners.sweep import SweepConfig, load_results, row_key
+from scenesense_explore.runners.sweep import SweepConfig, job_condition, load_results, row_key
 
 LEVEL_FIGURES = tuple(f"time_to_{int(level * 100)}_s" for level in COVERAGE_LEVELS)
 # the same levels of the 2-D floor area most exploration papers report
 AREA_FIGURES = tuple(f"area_{key}" for key in LEVEL_FIGURES)
 COVERAGE_TIMES_S = (30, 60, 120, 240)  # coverage at these simulated times, within the limit
 EVENT_FIGURES = ("stops", "stop_time_s", "pauses", "pause_time_s", "collisions")
-REPORT_FIGURES = (*EVENT_FIGURES, "path_length_m", "planning_ms_median")
+# collisions as the field reports them: the collision-free share of episodes (the mean of
+# collision_free), the speed at the onset of contacts, and the closest approach
+SAFETY_FIGURES = ("collision_free", "impact_speed_max_mps", "min_clearance_m")
+REPORT_FIGURES = (*EVENT_FIGURES, *SAFETY_FIGURES, "path_length_m", "planning_ms_median")
 SUMMARY_KEYS = ("time_to_80_s", "time_to_90_s", *EVENT_FIGURES)
 RATIO_FIGURES = ("time_to_90_s", "stop_time_s")  # also given as ratios against the reference
 
@@ -45,12 +48,14 @@ def figures_for(config: SweepConfig) -> tuple[str, ...]:
     return (*LEVEL_FIGURES, *times, *AREA_FIGURES, "reachable_floor_m2", *REPORT_FIGURES)
 
 
-def summarise(config: SweepConfig, rows: Sequence[Mapping], latency: str) -> dict:
-    """Per method under one latency model: episodes, failures, mean and 95 % interval of
+def summarise(config: SweepConfig, rows: Sequence[Mapping], condition: str) -> dict:
+    """Per method under one condition (a latency model, and the robot and sensor of a sweep
+    that has those axes; ``job_condition``): episodes, failures, mean and 95 % interval of
     every figure, episodes not reaching each level, and paired differences (same house and
     seed) against the method's reference."""
     figures = figures_for(config)
-    ours = [r for r in rows if r["job"].get("latency_model") == latency]
+    ours = [r for r in rows if job_condition(r["job"]) == condition]
+    job = next(j for j in config.jobs() if job_condition(j) == condition)
     by_method: dict[str, dict[tuple, Mapping]] = {m.name: {} for m in config.methods}
     failed = dict.fromkeys(by_method, 0)
     for r in ours:
@@ -61,7 +66,10 @@ def summarise(config: SweepConfig, rows: Sequence[Mapping], latency: str) -> dic
             by_method[name][row_key(r)[:2]] = r
     limit = config.time_limit_s
     out: dict = {
-        "latency_model": latency,
+        "condition": condition,
+        "latency_model": job["latency_model"],
+        "robot": job.get("robot", {}).get("name", "default"),
+        "sensor": job.get("sensor", {}).get("name", "default"),
         "reference": config.reference_method,
         "time_limit_s": limit,
         "episodes": len(ours),
@@ -114,8 +122,9 @@ def _paired(reference: Mapping, method: Mapping, figures: Sequence[str], limit: 
 
 
 def write_report(folder: str | Path, out: str | Path | None = None) -> list[Path]:
-    """Write ``report.md``, ``summary.json`` (and ``summary_<model>.json`` per latency
-    model) and the plots for the sweep in ``folder``; returns the paths written."""
+    """Write ``report.md``, ``summary.json`` and ``summary_<condition>.json`` per condition
+    (the latency model, or robot_sensor_latency in a sweep with those axes) and the plots
+    for the sweep in ``folder``; returns the paths written."""
     folder = Path(folder)
     out = Path(out) if out is not None else folder
     out.mkdir(parents=True, exist_ok=True)
@@ -124,9 +133,9 @@ def write_report(folder: str | Path, out: str | Path | None = None) -> list[Path
         raise ValueError(f"{folder} has no finished episodes yet: run the sweep first")
     written, lines = [], [f"# Sweep report: {folder.name}", ""]
     lines += _preamble(config, rows)
-    for i, latency in enumerate(x.name for x in config.latencies):
-        summary = summarise(config, rows, latency)
-        path = out / f"summary_{latency}.json"
+    for i, condition in enumerate(config.conditions()):
+        summary = summarise(config, rows, condition)
+        path = out / f"summary_{condition}.json"
         path.write_text(json.dumps(summary, indent=2))
         written.append(path)
         if i == 0:
@@ -137,7 +146,7 @@ def write_report(folder: str | Path, out: str | Path | None = None) -> list[Path
         lines += _latency_section(config, summary, [p.name for p in plots])
     failures = [r for r in rows if r["error"] is not None]
     if failures:
-        lines += ["## Failed episodes", "", "| house | seed | method | latency | error |"]
+        lines += ["## Failed episodes", "", "| house | seed | method | condition | error |"]
         lines += ["|---|---|---|---|---|"]
         for r in failures:
             house, seed, name, latency = row_key(r)
@@ -170,13 +179,22 @@ def _cell(value, interval, digits: int = 3) -> str:
     return f"{value:.{digits}g} [{interval[0]:.{digits}g}, {interval[1]:.{digits}g}]"
 
 
+def _section_title(summary: Mapping) -> str:
+    if summary["condition"] == summary["latency_model"]:
+        return f"## Latency model `{summary['latency_model']}`"
+    return (
+        f"## Robot `{summary['robot']}`, sensor `{summary['sensor']}`, latency model "
+        f"`{summary['latency_model']}`"
+    )
+
+
 def _latency_section(config: SweepConfig, summary: Mapping, plots: Sequence[str]) -> list[str]:
     """Figures as rows and methods as columns, then the paired differences likewise."""
     figures = figures_for(config)
     methods = summary["methods"]
     names = list(methods)
     lines = [
-        f"## Latency model `{summary['latency_model']}`",
+        _section_title(summary),
         "",
         "| figure | " + " | ".join(names) + " |",
         "|---|" + "---|" * len(names),
@@ -234,8 +252,8 @@ def write_plots(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    latency = summary["latency_model"]
-    ours = [r for r in rows if r["job"].get("latency_model") == latency and r["error"] is None]
+    latency = summary["condition"]
+    ours = [r for r in rows if job_condition(r["job"]) == latency and r["error"] is None]
     names = [m.name for m in config.methods]
     colors = {n: plt.cm.tab10(i % 10) for i, n in enumerate(names)}
     paths = []
@@ -260,7 +278,7 @@ def write_plots(
             xlabel="simulated time (s)",
             ylabel=f"{what} (%)",
             ylim=(0, 100),
-            title=f"{what} over time ({latency} latency): mean, band = 95 % interval",
+            title=f"{what} over time ({latency}): mean, band = 95 % interval",
         )
         ax.title.set_fontsize(10)
         ax.grid(alpha=0.3)
@@ -284,7 +302,7 @@ def write_plots(
         ax.set_xticks(range(len(names)), names, rotation=35, ha="right", fontsize=8)
         ax.set_title(f"{key} per episode")
         ax.grid(axis="y", alpha=0.3)
-    fig.suptitle(f"Means with 95 % intervals ({latency} latency)", fontsize=10)
+    fig.suptitle(f"Means with 95 % intervals ({latency})", fontsize=10)
     fig.tight_layout()
     paths.append(_save(fig, out / f"events_{latency}.png"))
 
