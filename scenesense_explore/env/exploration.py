@@ -74,7 +74,8 @@ class SceneSenseExploreEnv(gym.Env):
         if not 0 < coverage_target <= 1:
             raise ValueError(f"coverage_target must lie in (0, 1], got {coverage_target}")
         self.camera_config = camera or CameraConfig(width=128, height=128)
-        self.map_config = map_config or MapConfig()
+        # the map's sensor model follows the camera's depth noise (evidence where it is noisy)
+        self.map_config = (map_config or MapConfig()).for_camera(self.camera_config)
         self.robot_config = RobotConfig.of(robot)
         self.crop_shape = tuple(int(n) for n in crop_shape)
         self.action_type = action_type
