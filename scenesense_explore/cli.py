@@ -66,6 +66,72 @@ def non_negative_int(text: str) -> int:
     return _number(int, text, "an integer >= 0", lambda v: v >= 0)
 
 
+def setting(text: str) -> tuple[str, int | float | str]:
+    """``FIELD=VALUE`` (a number where it reads as one): a custom robot or sensor value."""
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE, got {text!r}")
+    for parse in (int, float):
+        try:
+            return name, parse(value)
+        except ValueError:
+            pass
+    return name, value
+
+
+def _add_regime_options(p: argparse.ArgumentParser) -> None:
+    """The robot platform and the camera, as presets with custom values."""
+    from scenesense_explore.robots import ROBOT_FIELDS, ROBOT_PRESETS
+    from scenesense_explore.sensors import CAMERA_PRESETS
+
+    p.add_argument("--robot", choices=sorted(ROBOT_PRESETS), default="default", help="platform")
+    p.add_argument(
+        "--robot-set",
+        type=setting,
+        nargs="+",
+        default=(),
+        metavar="FIELD=VALUE",
+        help=f"custom robot values ({', '.join(ROBOT_FIELDS)})",
+    )
+    p.add_argument(
+        "--sensor",
+        choices=list(CAMERA_PRESETS),
+        default=None,
+        help="camera preset (default: the ideal camera at --resolution pixels a side)",
+    )
+    p.add_argument(
+        "--sensor-set",
+        type=setting,
+        nargs="+",
+        default=(),
+        metavar="FIELD=VALUE",
+        help="custom camera values (CameraConfig fields, e.g. max_range=3.5)",
+    )
+    p.add_argument(
+        "--resolution",
+        type=positive_int,
+        default=None,
+        help="camera pixels per side (default 128; with --sensor, its width)",
+    )
+
+
+def _regime(args: argparse.Namespace):
+    """(robot spec, camera config) from the regime options."""
+    from scenesense_explore.robots import robot_preset
+    from scenesense_explore.sensors import camera_preset
+
+    robot = robot_preset(args.robot, **dict(args.robot_set))
+    values = dict(args.sensor_set)
+    if args.sensor is None:
+        side = args.resolution or 128
+        camera = camera_preset("ideal", **{"width": side, "height": side, **values})
+    else:
+        if args.resolution is not None:
+            values.setdefault("width", args.resolution)
+        camera = camera_preset(args.sensor, **values)
+    return robot, camera
+
+
 def _house_formats() -> str:
     from scenesense_explore.houses import MESH_FORMATS, PLAN_FORMATS
 
@@ -228,8 +294,8 @@ def _planner_overrides(args: argparse.Namespace) -> dict:
 
 def _episode_config(args: argparse.Namespace):
     from scenesense_explore.runners import EpisodeConfig, LatencyModel, LoopConfig
-    from scenesense_explore.sensors import CameraConfig
 
+    robot, camera = _regime(args)
     loop = LoopConfig(kind=args.loop)
     if args.replan_period is not None:
         loop = dataclasses.replace(loop, replan_period_s=args.replan_period)
@@ -242,7 +308,8 @@ def _episode_config(args: argparse.Namespace):
         planner_settings=_planner_overrides(args),
         loop=loop,
         latency=LatencyModel(args.latency, args.latency_s),
-        camera=CameraConfig(width=args.resolution, height=args.resolution),
+        camera=camera,
+        robot=robot,
         time_limit_s=args.time_limit,
         coverage_target=args.coverage_target,
         start_pose=None if args.start is None else tuple(args.start),
@@ -380,6 +447,7 @@ def cmd_datagen(args: argparse.Namespace) -> int:
     """Record predictor training data by exploring the houses of a split."""
     from scenesense_explore.runners.datagen import DatagenConfig, generate
 
+    robot, camera = _regime(args)
     cfg = DatagenConfig(
         split=args.split,
         houses=args.houses,
@@ -392,6 +460,8 @@ def cmd_datagen(args: argparse.Namespace) -> int:
         points=0 if args.no_points else DatagenConfig.points,
         house_files=tuple(args.house or ()),
         house_options=_house_options(args),
+        robot=robot,
+        camera=camera,
     )
     paths = generate(cfg, Path(args.out))
     print(f"{len(paths)} shards in {args.out}")
@@ -720,7 +790,7 @@ def _add_explore_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--latency-s", type=non_negative_float, default=0.1, help="seconds per plan for 'fixed'"
     )
-    p.add_argument("--resolution", type=positive_int, default=128, help="camera pixels per side")
+    _add_regime_options(p)
     p.add_argument("--time-limit", type=positive_float, default=600.0, help="simulated seconds")
     p.add_argument("--coverage-target", type=fraction, default=0.95)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -786,6 +856,7 @@ def _add_datagen_parser(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="mesh or floor-plan files to explore instead of the split's houses",
     )
+    _add_regime_options(p)
     _add_house_options(p)
     p.add_argument(
         "--episode-time", type=positive_float, default=150.0, help="simulated s per house"
