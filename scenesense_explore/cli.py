@@ -410,6 +410,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         if method == DEMO_METHODS[0]:
             save_house_picture(result.env.house, out / "house.png")
     print(_table(rows))
+    print(_prediction_path())
     baselines = [r for r in rows if r["prediction"] is None]
     best = min(baselines, key=lambda r: r["time_to_90_s"] or float("inf"))["method"]
     picture = side_by_side(
@@ -419,6 +420,19 @@ def cmd_demo(args: argparse.Namespace) -> int:
     )
     print(f"results in {out}/ (the two runs side by side: {picture})")
     return 0
+
+
+def _prediction_path() -> str:
+    """Which number format and execution path the shipped predictor ran, on which CPU: the
+    prediction time depends on both (10-20x between hosts)."""
+    from scenesense_explore.predictor.hardware import cpu_facts
+    from scenesense_explore.runners.prediction import shared_predictor
+
+    facts = cpu_facts()
+    return (
+        f"prediction: {shared_predictor(None).execution} on {facts.model} "
+        f"({facts.logical_cores} cores, torch {facts.torch_threads} threads)"
+    )
 
 
 def _table(rows: list[dict]) -> str:
