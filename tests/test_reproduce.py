@@ -122,3 +122,18 @@ def test_a_quick_reproduction_agrees_with_its_sweep_and_catches_a_changed_row(tm
     (after,) = reproduce(manifest, tmp_path / "full", progress=False)
     assert after.passed and after.compared == 4 and (committed / "report.md").is_file()
     shutil.rmtree(tmp_path / "fresh")
+
+
+@pytest.mark.slow
+def test_the_published_sweeps_reproduce_on_their_quick_jobs(tmp_path):
+    """The CI subset of `make results`: a few committed episodes of each published sweep,
+    rerun with today's code, agree with the committed rows exactly (zero and fixed latency)."""
+    from test_episode_golden import cpu_kind
+
+    manifest = load_manifest(REPO / "experiments" / "published.toml")
+    checks = reproduce(manifest, tmp_path, quick=True, progress=False)
+    rows = [json.loads(line) for line in (manifest.sweeps[0].results / "episodes.jsonl").open()]
+    if any(c.differing for c in checks) and "avx512f" not in cpu_kind():
+        pytest.skip(f"committed on an AVX-512 host; this CPU is {cpu_kind()}")
+    assert all(c.passed for c in checks), format_checks(checks)
+    assert len({r["code_version"]["commit"] for r in rows}) == 1, "rows of one commit"

@@ -36,6 +36,7 @@ from scenesense_explore.planners.registry import (
     register_planner,
     resolve_method,
 )
+from scenesense_explore.planners.trusted import TRUSTS, stop_speed, trusted_length
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -44,6 +45,7 @@ __all__ = [
     "PLANNERS",
     "PLAN_STATUSES",
     "POLICIES",
+    "TRUSTS",
     "Candidate",
     "ExplorerConfig",
     "FclCollisionChecker",
@@ -72,5 +74,7 @@ __all__ = [
     "register_planner",
     "resolve_method",
     "seed_ompl",
+    "stop_speed",
+    "trusted_length",
     "turning_arc",
 ]

@@ -130,6 +130,8 @@ class PathFollower:
         self.progress = 0  # index of the segment being followed
         self.done = len(self.path) < 2
         self._speed = 0.0  # estimate of the robot's speed (m/s), from the commands given
+        # m/s: a cap on the linear command set from outside (the trusted-space speed law)
+        self.speed_limit = math.inf
         # the pose at the last command and that command (linear m/s, angular rad/s)
         self._last: tuple[np.ndarray, float, float] | None = None
         seg = np.diff(self.path, axis=0)
@@ -185,9 +187,10 @@ class PathFollower:
         steer = self._steer(pose)
         if steer is None:
             return 0.0, 0.0
-        linear = steer.linear
-        if steer.floor > linear and state is not None and self._rolls(pose, state, steer):
-            linear = steer.floor
+        linear = min(steer.linear, self.speed_limit)
+        floor = steer.floor if steer.floor <= self.speed_limit else 0.0
+        if floor > linear and state is not None and self._rolls(pose, state, steer):
+            linear = floor
         self._note(pose, linear, steer.angular)
         return linear, steer.angular
 

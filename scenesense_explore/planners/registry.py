@@ -48,6 +48,9 @@ class Method:
     settings: Mapping[str, Any] = field(default_factory=dict)
     description: str = ""
     prediction: Mapping[str, Any] | None = None
+    # what the method trusts for stopping, where stricter than what it plans through
+    # (``trusted.TRUSTS``; None: what it plans through, so no speed cap beyond the follower's)
+    stop_trust: str | None = None
 
 
 METHODS: dict[str, Method] = {
@@ -56,6 +59,12 @@ METHODS: dict[str, Method] = {
     ),
     "optimistic": Method(
         "frontier", {"policy": "optimistic"}, "frontier explorer; unknown space is free"
+    ),
+    "safe-optimistic": Method(
+        "frontier",
+        {"policy": "optimistic"},
+        "frontier explorer through unknown space that keeps a stop inside observed free space",
+        stop_trust="observed",
     ),
     "scenesense": Method(
         "predictive",

@@ -41,6 +41,7 @@ from scenesense_explore.mapping import OCCUPIED, UNKNOWN, Costmap2D, MapConfig, 
 from scenesense_explore.metrics import EpisodeRecorder
 from scenesense_explore.planners import (
     METHODS,
+    TRUSTS,
     FollowerConfig,
     PathFollower,
     Plan,
@@ -53,6 +54,8 @@ from scenesense_explore.planners import (
     polyline_suffix,
     resolve_method,
     seed_ompl,
+    stop_speed,
+    trusted_length,
     turning_arc,
 )
 from scenesense_explore.robots import DEFAULT_ROBOT, RobotSpec, robot_preset
@@ -141,6 +144,9 @@ class EpisodeConfig:
     start_pose: tuple[float, float, float] | None = None  # (x, y, yaw); None: the house's
     no_return_as_free: bool = False  # camera rays with no return mark free space (MapConfig)
     robot: RobotSpec = DEFAULT_ROBOT
+    # what the robot trusts for stopping (planners.TRUSTS; None: the method's own, and a
+    # method trusting what it plans through needs no cap beyond the follower's)
+    stop_trust: str | None = None
 
     def __post_init__(self) -> None:
         robot = robot_preset(self.robot)
@@ -151,7 +157,14 @@ class EpisodeConfig:
         if not 0 < self.coverage_target <= 1:
             raise ValueError(f"coverage_target must lie in (0, 1], got {self.coverage_target}")
         resolve_method(self.method, self.planner, self.planner_settings)  # a clear error now
+        if self.stop_trust is not None and self.stop_trust not in TRUSTS:
+            raise ValueError(f"stop_trust must be one of {TRUSTS} or None, got {self.stop_trust!r}")
         self.prediction_config()
+
+    @property
+    def trusted_for_stopping(self) -> str | None:
+        """What the robot trusts for stopping where that caps its speed (None: no cap)."""
+        return self.stop_trust or METHODS[self.method].stop_trust
 
     def prediction_config(self) -> PredictionConfig | None:
         """What fills the planner's predicted layer: the method's prediction settings with
@@ -297,6 +310,8 @@ class EpisodeRunner:
         self.next_cycle_s = 0.0  # receding horizon: when the next cycle is due
         self.last_request_s = -np.inf  # receding horizon: when the last plan was requested
         self.since_check_s = 0.0  # stop and plan: simulated seconds since the last check
+        self.stop_trust = config.trusted_for_stopping  # None: no trusted-space speed cap
+        self.speed_caps = 0  # control steps on which the trusted-space cap bound
         self.failures = 0
         self.max_deviation = 0.0
         self._idle, self._last_time = 0, self.env.sim_time
@@ -392,6 +407,22 @@ class EpisodeRunner:
             self.bar.set_postfix(coverage=f"{self.info['coverage']:.0%}", refresh=False)
             self.bar.update(0)
         self.env_ended = terminated or truncated
+
+    def cap_speed(self) -> None:
+        """The speed law bounded by trusted space: cap the follower so that the robot, after
+        its response time, can brake to a stop before its body would meet space it does not
+        trust along the rest of its path (``planners.trusted``)."""
+        if self.stop_trust is None or self.current.status == "escape":
+            return
+        robot = self.cfg.robot
+        rest = self.follower.rest(self.env.robot.pose[:2])
+        horizon = robot.stopping_distance(robot.max_speed) + self.env.map.voxel_size
+        trusted = trusted_length(
+            self.env.map, rest, robot, self.stop_trust, self.robot.clearance, 0.0, horizon
+        )
+        limit = stop_speed(trusted - self.env.map.voxel_size, robot)
+        self.follower.speed_limit = limit
+        self.speed_caps += limit < robot.cruise_speed
 
     def obstacle_near_path(self) -> bool:
         """Whether the last scan newly observed an occupied voxel, in the robot's body band,
@@ -853,6 +884,7 @@ class EpisodeRunner:
                 self.look_done(self.state.plan)
             return
         if self.mode in MOVING_MODES:
+            self.cap_speed()
             linear, angular = self.follower.command(self.env.robot.pose)
             if self.follower.done:
                 plan, arrival = self.current, self.state.arrival
@@ -883,6 +915,7 @@ class EpisodeRunner:
     def _drive_and_check(self) -> None:
         """One control step along the path; on arrival turn to face its point; check the
         path at once for a newly seen obstacle, and every check period."""
+        self.cap_speed()
         linear, angular = self.follower.command(self.env.robot.pose)
         if self.follower.done:
             plan = self.current
@@ -964,6 +997,7 @@ class EpisodeRunner:
                 # them found it blocked (uncharged: a few milliseconds of fcl each)
                 "obstacle_rechecks": self.obstacle_rechecks,
                 "blocked_on_sight": self.blocked_on_sight,
+                **({"speed_capped_steps": self.speed_caps} if self.stop_trust else {}),
                 # standing still while planning or prediction is in flight, per sim second
                 "waiting_share": metrics["pause_time_s"] / max(metrics["sim_time_s"], _EPS),
                 **self._prediction_figures(),
