@@ -244,6 +244,20 @@ def depth_to_rays(
     return (*_rays(ends, keys, is_hit, r, origin, voxel), dropped, negative)
 
 
+@numba.njit(cache=True, inline="always")
+def _at(x, y, z, voxel, hit):  # pragma: no cover - numba
+    """A ray endpoint at world (x, y, z) with its key and hit flag, as ``_end_of`` gives."""
+    return (
+        x,
+        y,
+        z,
+        int(np.floor(x / voxel)),
+        int(np.floor(y / voxel)),
+        int(np.floor(z / voxel)),
+        hit,
+    )
+
+
 @numba.njit(cache=True)
 def noisy_depth_to_rays(
     depth, dirs, norms, rot, origin, max_range, voxel, nudge, miss_free, failed, noise
@@ -288,15 +302,7 @@ def noisy_depth_to_rays(
             if d <= 0:
                 continue
             x, y, z = ux * d + origin[0], uy * d + origin[1], uz * d + origin[2]
-            ray = (
-                x,
-                y,
-                z,
-                int(np.floor(x / voxel)),
-                int(np.floor(y / voxel)),
-                int(np.floor(z / voxel)),
-                False,
-            )
+            ray = _at(x, y, z, voxel, False)
             if d * norms[p] > max_range:
                 ray = _end_of(ux * d, uy * d, uz * d, d * norms[p], origin, max_range, voxel, 0.0)
             _store(r, ray, ends, keys, is_hit)
@@ -309,15 +315,7 @@ def noisy_depth_to_rays(
             and height - floor_z < floor_sigmas * sigma * abs(uz)
         ):
             x, y, z = ux * d + origin[0], uy * d + origin[1], floor_z - nudge
-            ray = (
-                x,
-                y,
-                z,
-                int(np.floor(x / voxel)),
-                int(np.floor(y / voxel)),
-                int(np.floor(z / voxel)),
-                True,
-            )
+            ray = _at(x, y, z, voxel, True)
             _store(r, ray, ends, keys, is_hit)
             r += 1
             continue
@@ -327,15 +325,7 @@ def noisy_depth_to_rays(
         if dist <= max_range and extra > 0.0:
             s = 1.0 + extra / dist
             x, y, z = ux * d * s + origin[0], uy * d * s + origin[1], uz * d * s + origin[2]
-            ray = (
-                x,
-                y,
-                z,
-                int(np.floor(x / voxel)),
-                int(np.floor(y / voxel)),
-                int(np.floor(z / voxel)),
-                True,
-            )
+            ray = _at(x, y, z, voxel, True)
         _store(r, ray, ends, keys, is_hit)
         r += 1
     return (*_rays(ends, keys, is_hit, r, origin, voxel), dropped, negative)
