@@ -283,15 +283,22 @@ def test_explore_cli_runs_a_prediction_method_and_pictures_sit_side_by_side(tmp_
     assert picture.stat().st_size > 0
 
 
-def _episode_bytes(tmp_path, name, method, latency):
+def _episode_bytes(tmp_path, names, method, latency):
+    """metrics.json and trajectory.csv of the same episode run in fresh interpreters side by
+    side (OMPL takes its seed once per process), one per name."""
     import subprocess
     import sys
 
-    out = tmp_path / name
     cmd = [sys.executable, "-m", "scenesense_explore.cli", "explore", "--house", "9"]
     cmd += ["--method", method, "--latency", latency, "--time-limit", "8", "--quiet"]
-    subprocess.run([*cmd, "--out", str(out)], check=True, capture_output=True, timeout=300)
-    return (out / "metrics.json").read_bytes(), (out / "trajectory.csv").read_bytes()
+    runs = [
+        subprocess.Popen([*cmd, "--out", str(tmp_path / n)], stderr=subprocess.PIPE) for n in names
+    ]
+    for run in runs:
+        _, err = run.communicate(timeout=300)
+        assert run.returncode == 0, err.decode()[-2000:]
+    files = ("metrics.json", "trajectory.csv")
+    return [tuple((tmp_path / n / f).read_bytes() for f in files) for n in names]
 
 
 @pytest.mark.slow
@@ -306,8 +313,7 @@ def _episode_bytes(tmp_path, name, method, latency):
     ],
 )
 def test_same_seed_gives_the_same_episode_for_every_prediction_method(tmp_path, method, latency):
-    a = _episode_bytes(tmp_path, "a", method, latency)
-    b = _episode_bytes(tmp_path, "b", method, latency)
+    a, b = _episode_bytes(tmp_path, ("a", "b"), method, latency)
     assert a == b
 
 

@@ -211,33 +211,19 @@ def test_any_planner_object_drives_the_episode_and_bad_ones_are_refused(closed_r
         run_episode(closed_room, EpisodeConfig(planner_settings={"speed": 3}))
 
 
-def run_cli(tmp_path, name, latency, loop):
-    out = tmp_path / name
-    cmd = [
-        sys.executable,
-        "-m",
-        "scenesense_explore.cli",
-        "explore",
-        "--house",
-        "9",
-        "--seed",
-        "3",
-        "--method",
-        "optimistic",
-        "--loop",
-        loop,
-        "--latency",
-        latency,
-        "--latency-s",
-        "0.05",
-        "--time-limit",
-        "20",
-        "--out",
-        str(out),
-        "--quiet",
-    ]
-    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
-    return json.loads((out / "metrics.json").read_text()), out
+def run_cli(tmp_path, names, latency, loop):
+    """The same explore command in fresh interpreters side by side, one per name (OMPL takes
+    its seed once per process); each run's metrics and folder."""
+    runs = []
+    for name in names:
+        cmd = [sys.executable, "-m", "scenesense_explore.cli", "explore", "--house", "9"]
+        cmd += ["--seed", "3", "--method", "optimistic", "--loop", loop, "--latency", latency]
+        cmd += ["--latency-s", "0.05", "--time-limit", "20", "--out", str(tmp_path / name)]
+        runs.append(subprocess.Popen([*cmd, "--quiet"], stderr=subprocess.PIPE))
+    for run in runs:
+        _, err = run.communicate(timeout=300)
+        assert run.returncode == 0, err.decode()[-2000:]
+    return [(json.loads((tmp_path / n / "metrics.json").read_text()), tmp_path / n) for n in names]
 
 
 @pytest.mark.slow
@@ -246,8 +232,7 @@ def run_cli(tmp_path, name, latency, loop):
     [("zero", "receding_horizon"), ("fixed", "receding_horizon"), ("fixed", "stop_and_plan")],
 )
 def test_same_seed_gives_the_same_episode(tmp_path, latency, loop):
-    a, out = run_cli(tmp_path, "a", latency, loop)
-    run_cli(tmp_path, "b", latency, loop)
+    (a, out), _ = run_cli(tmp_path, ("a", "b"), latency, loop)
     assert (tmp_path / "a" / "metrics.json").read_bytes() == (
         tmp_path / "b" / "metrics.json"
     ).read_bytes()

@@ -244,15 +244,15 @@ def _sweep_command(config: Path, out: Path, backend: str) -> list[str]:
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("backend", "sig", "whom"),
+    ("backend", "sig"),
     [
-        ("local", "KILL", "group"),
-        ("ray", "KILL", "group"),
-        ("local", "INT", "group"),  # Ctrl-C in a terminal
-        ("local", "INT", "driver"),  # kill -INT to the driver alone: it stops its workers
+        ("local", "KILL"),
+        ("ray", "KILL"),
+        ("local", "INT"),  # Ctrl-C in a terminal signals the whole group
+        # kill -INT or -TERM to the driver alone: tests/test_sweep_signals.py, both backends
     ],
 )
-def test_kill_and_resume_equals_an_uninterrupted_sweep(tmp_path, backend, sig, whom):
+def test_kill_and_resume_equals_an_uninterrupted_sweep(tmp_path, backend, sig):
     pytest.importorskip("ray") if backend == "ray" else None
     config = write_toml(tmp_path / "tiny.toml", TINY)
     reference = run_sweep(SweepConfig.from_toml(config), tmp_path / "ref", progress=False)
@@ -270,15 +270,10 @@ def test_kill_and_resume_equals_an_uninterrupted_sweep(tmp_path, backend, sig, w
     while not read_rows(out / RESULTS_FILE) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert read_rows(out / RESULTS_FILE), "no episode finished before the kill"
-    (os.killpg if whom == "group" else os.kill)(proc.pid, getattr(signal, f"SIG{sig}"))
+    os.killpg(proc.pid, getattr(signal, f"SIG{sig}"))
     proc.wait(timeout=60)
     if sig == "INT":
         assert proc.returncode == 130 and b"rerun the same command" in proc.stderr.read()
-    if whom == "driver":
-        deadline = time.monotonic() + 10
-        while _group_alive(proc.pid) and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert not _group_alive(proc.pid), "a worker outlived the interrupted driver"
     time.sleep(0.5)
     os.killpg(proc.pid, signal.SIGKILL) if _group_alive(proc.pid) else None
     done_before = len(read_rows(out / RESULTS_FILE))
