@@ -9,7 +9,7 @@ import numpy as np
 
 from scenesense_explore.houses import generate_house, voxelize_mesh
 
-BUDGET_S = 2.0  # issue 2: one house and its ground truth in under 2 s on this machine
+BUDGET_S = 2.0  # the budget: one house and its ground truth in under 2 s on a 2-core CPU
 
 
 def main(n: int = 30) -> dict:

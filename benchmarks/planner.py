@@ -2,8 +2,8 @@
 
 A planning cycle is everything between a replanning trigger and a checked path: map band
 extraction and fcl obstacle build, frontier clustering, viewpoint/gain/cost scoring, OMPL
-RRTConnect and the path check. Anchors: FUEL's 100 ms replanning budget, and the 50 ms
-target of issue 5. The house is the largest the generator makes (200 m², square); the map
+RRTConnect and the path check. Anchors: FUEL's 100 ms replanning budget, and the project's
+50 ms target. The house is the largest the generator makes (200 m², square); the map
 block OMPL plans over, with its growth margin, is about 20 x 20 m.
 
 With prediction, a cycle has a planning part (the prediction-aware explorer: BIT* with the

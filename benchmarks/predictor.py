@@ -50,7 +50,7 @@ from scenesense_explore.predictor.hardware import cpu_facts
 from scenesense_explore.predictor.model import to_model_layout
 from scenesense_explore.predictor.sampling import sample_occupancy
 
-BUDGET_S = 0.5  # issue 15: one in-loop call (4 windows x K) on this 2-core CPU
+BUDGET_S = 0.5  # the budget of one in-loop call (4 windows x K) on a 2-core CPU
 K = 4  # the paper preset's and the anchor's samples per prediction
 WINDOWS = 4  # the budget's windows per call (the planner's default, PredictionConfig, is 3)
 # The AVX2 restriction of --compare-paths: how a fast host emulates the slow kind.

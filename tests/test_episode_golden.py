@@ -32,7 +32,7 @@ EPISODES = (
     ("heuristic-rh-fixed", "heuristic", "receding_horizon", "fixed", 0.1, 9, 0),
     ("oracle-sp-fixed", "oracle", "stop_and_plan", "fixed", 0.1, 19, 0),
 )
-TIME_LIMIT_S = 25.0
+TIME_LIMIT_S = 15.0
 
 
 def cpu_kind() -> str:

@@ -304,8 +304,7 @@ def _episode_bytes(tmp_path, names, method, latency):
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("method", "latency"),
-    [
-        ("oracle", "fixed"),
+    [  # oracle under fixed latency: tests/test_episode_golden.py
         ("oracle-map", "zero"),
         ("heuristic", "zero"),
         pytest.param("scenesense", "fixed", marks=pytest.mark.slow),

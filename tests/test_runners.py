@@ -229,7 +229,8 @@ def run_cli(tmp_path, names, latency, loop):
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("latency", "loop"),
-    [("zero", "receding_horizon"), ("fixed", "receding_horizon"), ("fixed", "stop_and_plan")],
+    # stop-and-plan under fixed latency, and both loops again: tests/test_episode_golden.py
+    [("zero", "receding_horizon"), ("fixed", "receding_horizon")],
 )
 def test_same_seed_gives_the_same_episode(tmp_path, latency, loop):
     (a, out), _ = run_cli(tmp_path, ("a", "b"), latency, loop)

@@ -76,8 +76,9 @@ def _assert_whole_lines(path: Path) -> list[dict]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", ["INT", "TERM"])
-@pytest.mark.parametrize("backend", ["local", "ray"])
+# both signals through Ray (whose init replaces the SIGTERM handler), SIGINT locally (the
+# local driver handles SIGTERM with the same handler; only the exit code differs, 143)
+@pytest.mark.parametrize(("backend", "sig"), [("local", "INT"), ("ray", "INT"), ("ray", "TERM")])
 def test_a_signal_to_the_driver_alone_stops_its_workers_and_the_sweep_resumes(
     tmp_path, backend, sig
 ):
