@@ -229,8 +229,8 @@ def run_cli(tmp_path, names, latency, loop):
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("latency", "loop"),
-    # stop-and-plan under fixed latency, and both loops again: tests/test_episode_golden.py
-    [("zero", "receding_horizon"), ("fixed", "receding_horizon")],
+    # stop-and-plan under fixed latency, and both loops under each: tests/test_episode_golden.py
+    [("fixed", "receding_horizon")],
 )
 def test_same_seed_gives_the_same_episode(tmp_path, latency, loop):
     (a, out), _ = run_cli(tmp_path, ("a", "b"), latency, loop)
