@@ -209,6 +209,25 @@ def _rays(ends, keys, is_hit, r, origin, voxel):  # pragma: no cover - numba
     return ends[:r], keys[:, :r], is_hit[:r], kmin, kmax
 
 
+_DROPPED, _NEGATIVE, _SKIP, _READING, _NO_RETURN = 0, 1, 2, 3, 4  # what a pixel reads
+
+
+@numba.njit(cache=True, inline="always")
+def _pixel(d, p, norms, max_range, voxel, miss_free, failed):  # pragma: no cover - numba
+    """(what pixel ``p`` of z-depth ``d`` reads, the depth its ray goes to): NaN/inf pixels
+    are dropped, negative ones counted, zero is "no return" (skipped, or with ``miss_free`` a
+    ray of free space past the range, except where ``failed`` flags a sensor failure)."""
+    if d != d or d == np.inf or d == -np.inf:
+        return _DROPPED, d
+    if d < 0:
+        return _NEGATIVE, d
+    if d == 0:
+        if not miss_free or (failed is not None and failed[p]):
+            return _SKIP, d
+        return _NO_RETURN, (max_range + voxel) / norms[p]  # past the range: free up to it
+    return _READING, d
+
+
 @numba.njit(cache=True)
 def depth_to_rays(
     depth, dirs, norms, rot, origin, max_range, voxel, nudge, miss_free=False, failed=None
@@ -223,17 +242,11 @@ def depth_to_rays(
     ends, keys, is_hit = _ray_arrays(flat.size)
     r = dropped = negative = 0
     for p in range(flat.size):
-        d = flat[p]
-        if d != d or d == np.inf or d == -np.inf:
-            dropped += 1
+        what, d = _pixel(flat[p], p, norms, max_range, voxel, miss_free, failed)
+        dropped += what == _DROPPED
+        negative += what == _NEGATIVE
+        if what < _READING:
             continue
-        if d < 0:
-            negative += 1
-            continue
-        if d == 0:
-            if not miss_free or (failed is not None and failed[p]):
-                continue
-            d = (max_range + voxel) / norms[p]  # past the range: free up to it, no hit
         cx, cy, cz = dirs[p, 0] * d, dirs[p, 1] * d, dirs[p, 2] * d
         x = rot[0, 0] * cx + rot[0, 1] * cy + rot[0, 2] * cz
         y = rot[1, 0] * cx + rot[1, 1] * cy + rot[1, 2] * cz
@@ -279,19 +292,12 @@ def noisy_depth_to_rays(
     ends, keys, is_hit = _ray_arrays(flat.size)
     r = dropped = negative = 0
     for p in range(flat.size):
-        d = flat[p]
-        if d != d or d == np.inf or d == -np.inf:
-            dropped += 1
+        what, d = _pixel(flat[p], p, norms, max_range, voxel, miss_free, failed)
+        dropped += what == _DROPPED
+        negative += what == _NEGATIVE
+        if what < _READING:
             continue
-        if d < 0:
-            negative += 1
-            continue
-        reading = True
-        if d == 0:
-            if not miss_free or (failed is not None and failed[p]):
-                continue
-            d = (max_range + voxel) / norms[p]  # past the range: free up to it, no hit
-            reading = False
+        reading = what == _READING
         sigma = lin * d + quad * d * d if reading else 0.0
         cx, cy, cz = dirs[p, 0], dirs[p, 1], dirs[p, 2]
         ux = rot[0, 0] * cx + rot[0, 1] * cy + rot[0, 2] * cz  # world offset per metre of depth

@@ -10,6 +10,7 @@ its path where its body, in its height band, would meet space it does not trust.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -29,7 +30,9 @@ def stop_speed(distance_m: float, robot: RobotSpec, delay_s: float = 0.0) -> flo
     return float(a * (math.sqrt(t * t + 2.0 * distance_m / a) - t))
 
 
+@functools.lru_cache(maxsize=8)
 def _disk_offsets(radius_cells: float) -> np.ndarray:
+    """Cell offsets within ``radius_cells`` of a cell (one body's footprint, reused)."""
     n = math.ceil(radius_cells)
     i, j = np.mgrid[-n : n + 1, -n : n + 1]
     keep = np.hypot(i, j) <= radius_cells

@@ -39,16 +39,15 @@ class _Call(nn.Module):
         return self.denoiser(sample, timestep, tokens, map_channels=map_channels)
 
 
-class FrozenDenoiser(nn.Module):
-    """``denoiser``'s inference, through a frozen graph per input signature (shape, dtype and
-    which inputs are given), built on first use. The weights are frozen into each graph when
-    it is built: change them before predicting, not after. Inference only (no gradients)."""
+class _GraphPerSignature(nn.Module):
+    """A drop-in for ``denoiser``'s inference that runs a graph built per input signature on
+    first use and keeps the ``MAX_GRAPHS`` used last; subclasses say how a graph is built."""
 
     def __init__(self, denoiser: OccupancyDenoiser) -> None:
         super().__init__()
-        self.denoiser = denoiser.eval()
+        self.denoiser = denoiser
         self.config = denoiser.config
-        self._graphs: OrderedDict[tuple, torch.jit.ScriptModule] = OrderedDict()
+        self._graphs: OrderedDict[tuple, Any] = OrderedDict()
 
     def map_channels(self, observed: torch.Tensor) -> torch.Tensor:
         return self.denoiser.map_channels(observed)
@@ -60,6 +59,30 @@ class FrozenDenoiser(nn.Module):
     def graphs(self) -> int:
         """How many input signatures have a graph now."""
         return len(self._graphs)
+
+    def _graph_for(self, key: tuple, inputs: list[torch.Tensor], has_tokens: bool, has_map: bool):
+        """The graph of this signature, built now if it has none."""
+        graph = self._graphs.get(key)
+        if graph is None:
+            graph = self._build(inputs, has_tokens, has_map)
+            self._graphs[key] = graph
+            if len(self._graphs) > MAX_GRAPHS:
+                self._graphs.popitem(last=False)
+        else:
+            self._graphs.move_to_end(key)
+        return graph
+
+    def _build(self, inputs: list[torch.Tensor], has_tokens: bool, has_map: bool) -> Any:
+        raise NotImplementedError
+
+
+class FrozenDenoiser(_GraphPerSignature):
+    """``denoiser``'s inference, through a frozen graph per input signature (shape, dtype and
+    which inputs are given), built on first use. The weights are frozen into each graph when
+    it is built: change them before predicting, not after. Inference only (no gradients)."""
+
+    def __init__(self, denoiser: OccupancyDenoiser) -> None:
+        super().__init__(denoiser.eval())
 
     def forward(
         self,
@@ -75,14 +98,7 @@ class FrozenDenoiser(nn.Module):
             map_channels is not None,
             *((tuple(t.shape), t.dtype) for t in inputs),
         )
-        graph = self._graphs.get(key)
-        if graph is None:
-            graph = self._build(inputs, tokens is not None, map_channels is not None)
-            self._graphs[key] = graph
-            if len(self._graphs) > MAX_GRAPHS:
-                self._graphs.popitem(last=False)
-        else:
-            self._graphs.move_to_end(key)
+        graph = self._graph_for(key, inputs, tokens is not None, map_channels is not None)
         with torch.inference_mode():
             return graph(*inputs)
 
@@ -99,7 +115,7 @@ class FrozenDenoiser(nn.Module):
             return torch.jit.optimize_for_inference(torch.jit.freeze(traced))
 
 
-class OnnxDenoiser(nn.Module):
+class OnnxDenoiser(_GraphPerSignature):
     """``denoiser``'s float32 inference through ONNX Runtime (CPUExecutionProvider), one
     exported graph and session per input signature, built on first use (about 2 s each).
 
@@ -112,27 +128,13 @@ class OnnxDenoiser(nn.Module):
     """
 
     def __init__(self, denoiser: OccupancyDenoiser, threads: int | None = None) -> None:
-        super().__init__()
         import onnxruntime  # the optional extra, imported only when this path is asked for
 
-        self._ort = onnxruntime
         # a float32 copy in NCHW, so that what is exported is the float32 network
-        self.denoiser = copy.deepcopy(denoiser).float().to(memory_format=torch.contiguous_format)
-        self.denoiser.eval().requires_grad_(False)
-        self.config = denoiser.config
+        copied = copy.deepcopy(denoiser).float().to(memory_format=torch.contiguous_format)
+        super().__init__(copied.eval().requires_grad_(False))
+        self._ort = onnxruntime
         self.threads = threads or torch.get_num_threads()
-        self._sessions: OrderedDict[tuple, Any] = OrderedDict()
-
-    def map_channels(self, observed: torch.Tensor) -> torch.Tensor:
-        return self.denoiser.map_channels(observed)
-
-    def null_tokens(self, batch: int, length: int = 1) -> torch.Tensor:
-        return self.denoiser.null_tokens(batch, length)
-
-    @property
-    def graphs(self) -> int:
-        """How many input signatures have a session now."""
-        return len(self._sessions)
 
     def forward(
         self,
@@ -148,14 +150,7 @@ class OnnxDenoiser(nn.Module):
             if t is not None
         ]
         key = (tokens is not None, map_channels is not None, *(tuple(t.shape) for t in inputs))
-        session = self._sessions.get(key)
-        if session is None:
-            session = self._build(inputs, tokens is not None, map_channels is not None)
-            self._sessions[key] = session
-            if len(self._sessions) > MAX_GRAPHS:
-                self._sessions.popitem(last=False)
-        else:
-            self._sessions.move_to_end(key)
+        session = self._graph_for(key, inputs, tokens is not None, map_channels is not None)
         names = [i.name for i in session.get_inputs()]
         feed = {n: t.numpy() for n, t in zip(names, inputs, strict=True)}
         return torch.from_numpy(session.run(None, feed)[0])

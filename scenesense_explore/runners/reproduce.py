@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import statistics
 import subprocess
 import sys
 import time
@@ -214,19 +215,15 @@ def _measured_ratios(
             a, b = _t90(row), _t90(ref)
             if a is not None and b is not None and b > 0:
                 out.setdefault(name, ([], []))[side].append(a / b)
-    return {name: (_median(c), _median(f)) for name, (c, f) in out.items()}
+    return {name: (_median_or_none(c), _median_or_none(f)) for name, (c, f) in out.items()}
+
+
+def _median_or_none(values: list[float]) -> float | None:
+    return statistics.median(values) if values else None
 
 
 def _t90(row: Mapping) -> float | None:
     return (row.get("metrics") or {}).get("time_to_90_s")
-
-
-def _median(values: list[float]) -> float | None:
-    if not values:
-        return None
-    ordered = sorted(values)
-    mid = len(ordered) // 2
-    return ordered[mid] if len(ordered) % 2 else (ordered[mid - 1] + ordered[mid]) / 2
 
 
 def reproduce_sweep(
