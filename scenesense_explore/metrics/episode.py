@@ -1,5 +1,6 @@
-"""Episode metrics shared by every method: coverage over time and distance, pauses, stops,
-stop-and-go events, obstacle clearance, collisions, path length, replans and planning time."""
+"""Episode metrics shared by every method: coverage over time and distance, coverage after
+time and path-length budgets, pauses, stops, stop-and-go events, obstacle clearance,
+collisions, path length, replans and planning time."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from scenesense_explore.metrics.budget import COMPLETION_LEVEL, budget_figures
 from scenesense_explore.metrics.clearance import body_clearance
 
 COVERAGE_LEVELS = (0.5, 0.8, 0.9)
@@ -31,6 +33,7 @@ class EpisodeRecorder:
     impact_speeds: tuple[float, ...] = ()  # m/s at the onset of each contact
     plans: list[dict] = field(default_factory=list)
     min_stop_s: float = 0.3  # shorter slow-downs are not stops (SceneSense-style pauses)
+    time_limit_s: float | None = None  # the episode's limit (s): normalises coverage_auc
     spinning: list[bool] = field(default_factory=list)  # the initial spin-in-place at the start
     _obstacles: tuple[np.ndarray, np.ndarray, float, float] | None = field(
         default=None, init=False, repr=False, compare=False
@@ -124,13 +127,15 @@ class EpisodeRecorder:
         area = np.array(self.area_coverage)
         out["area_coverage_final"] = float(area[-1]) if len(area) else 0.0
         out["reachable_floor_m2"] = self.reachable_floor_m2
-        for level in COVERAGE_LEVELS:
+        for level in (*COVERAGE_LEVELS, COMPLETION_LEVEL):
             hit = np.flatnonzero(cov >= level)
             pct = int(level * 100)
             out[f"time_to_{pct}_s"] = float(t[hit[0]]) if len(hit) else None
             out[f"distance_to_{pct}_m"] = float(distance[hit[0]]) if len(hit) else None
             hit = np.flatnonzero(area >= level)
             out[f"area_time_to_{pct}_s"] = float(t[hit[0]]) if len(hit) else None
+        traces = {"coverage": cov, "area_coverage": area}
+        out.update(budget_figures(t, distance, traces, self.reachable_floor_m2, self.time_limit_s))
         pauses = _runs(np.array(self.waiting, dtype=bool))
         durations = [float(dt[a:b].sum()) for a, b in pauses]
         out.update(

@@ -294,7 +294,7 @@ class EpisodeRunner:
         _, self.info = self.env.reset(seed=config.seed, options=start)
         self.robot: RobotConfig = self.env.robot_config
         self.dt = self.env.control_dt
-        self.rec = EpisodeRecorder(max_speed=self.robot.max_speed)
+        self.rec = EpisodeRecorder(max_speed=self.robot.max_speed, time_limit_s=config.time_limit_s)
         lo, hi = obstacle_rectangles(self.env.house, self.robot)
         self.rec.set_obstacles(lo, hi, self.robot.radius, config.clearance_margin_m)
         self.rec.step(self.info, 0.0, waiting=False, spinning=config.loop.initial_spin)

@@ -5,18 +5,22 @@ against each method's reference, plots, and ``summary.json``."""
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
-from scenesense_explore.metrics import COVERAGE_LEVELS, bootstrap_mean_ci, paired_difference_ci
+from scenesense_explore.metrics import (
+    BUDGET_TIMES_S,
+    COMPLETION_LEVEL,
+    COVERAGE_LEVELS,
+    bootstrap_mean_ci,
+    budget_keys,
+    paired_difference_ci,
+)
 from scenesense_explore.runners.sweep import SweepConfig, job_condition, load_results, row_key
 
-LEVEL_FIGURES = tuple(f"time_to_{int(level * 100)}_s" for level in COVERAGE_LEVELS)
-# the same levels of the 2-D floor area most exploration papers report
-AREA_FIGURES = tuple(f"area_{key}" for key in LEVEL_FIGURES)
-COVERAGE_TIMES_S = (30, 60, 120, 240)  # coverage at these simulated times, within the limit
 EVENT_FIGURES = ("stops", "stop_time_s", "pauses", "pause_time_s", "collisions")
 # collisions as the field reports them: the collision-free share of episodes (the mean of
 # collision_free), the speed at the onset of contacts, and the closest approach
@@ -24,15 +28,21 @@ SAFETY_FIGURES = ("collision_free", "impact_speed_max_mps", "min_clearance_m")
 REPORT_FIGURES = (*EVENT_FIGURES, *SAFETY_FIGURES, "path_length_m", "planning_ms_median")
 SUMMARY_KEYS = ("time_to_80_s", "time_to_90_s", *EVENT_FIGURES)
 RATIO_FIGURES = ("time_to_90_s", "stop_time_s")  # also given as ratios against the reference
+# coverage after a budget (both traces) and the area under coverage over time: also ratios
+# against the reference, where higher is better (for RATIO_FIGURES lower is)
+HIGHER_IS_BETTER = re.compile(r"(area_)?coverage_(at_\w+|auc)")
+# read from a row's coverage traces (sampled each simulated second), not from its metrics
+TRACE_FIGURE = re.compile(r"(?P<trace>(area_)?coverage)_at_(?P<t>\d+)s")
 
 
 def episode_value(row: Mapping, key: str, time_limit_s: float) -> float:
     """One episode's figure. A coverage level never reached counts at the time limit;
-    ``coverage_at_<t>s`` reads the coverage trace (its last value once the episode ended)."""
-    if key.startswith("coverage_at_"):
-        t = int(key.removeprefix("coverage_at_").removesuffix("s"))
-        trace = row["coverage"]
-        return float(trace[min(t, len(trace) - 1)])
+    ``coverage_at_<t>s`` and ``area_coverage_at_<t>s`` read the row's trace (its last value
+    once the episode ended); a coverage budget the episode did not measure is nan."""
+    trace_figure = TRACE_FIGURE.fullmatch(key)
+    if trace_figure:
+        trace, t = row.get(trace_figure["trace"]), int(trace_figure["t"])
+        return float(trace[min(t, len(trace) - 1)]) if trace else float("nan")
     # wall-clock figures live in the row's timing (older rows kept them with the metrics)
     timing, metrics = row.get("timing", {}), row["metrics"]
     if key not in timing and key not in metrics:
@@ -43,9 +53,25 @@ def episode_value(row: Mapping, key: str, time_limit_s: float) -> float:
     return float(value)
 
 
+def levels_for(config: SweepConfig) -> tuple[float, ...]:
+    """The coverage levels a sweep is timed to: 99 % only where its episodes run on to it."""
+    completion = (COMPLETION_LEVEL,) if config.coverage_target >= COMPLETION_LEVEL else ()
+    return (*COVERAGE_LEVELS, *completion)
+
+
 def figures_for(config: SweepConfig) -> tuple[str, ...]:
-    times = tuple(f"coverage_at_{t}s" for t in COVERAGE_TIMES_S if t <= config.time_limit_s)
-    return (*LEVEL_FIGURES, *times, *AREA_FIGURES, "reachable_floor_m2", *REPORT_FIGURES)
+    """Per trace (3-D coverage, then the 2-D floor area most exploration papers report):
+    times to each level, coverage after each budget (fixed times within the limit, path
+    lengths, per 100 m² of reachable floor) and the area under coverage over time; then the
+    episode figures."""
+    levels = tuple(f"time_to_{int(level * 100)}_s" for level in levels_for(config))
+    out: list[str] = []
+    for prefix, trace in (("", "coverage"), ("area_", "area_coverage")):
+        out += [f"{prefix}{key}" for key in levels]
+        out += [f"{trace}_at_{t}s" for t in BUDGET_TIMES_S if t <= config.time_limit_s]
+        out += [key for key in budget_keys(trace) if not TRACE_FIGURE.fullmatch(key)]
+        out.append(f"{trace}_auc")
+    return (*out, "reachable_floor_m2", *REPORT_FIGURES)
 
 
 def summarise(config: SweepConfig, rows: Sequence[Mapping], condition: str) -> dict:
@@ -86,7 +112,7 @@ def summarise(config: SweepConfig, rows: Sequence[Mapping], condition: str) -> d
                 continue
             mu, lo, hi = bootstrap_mean_ci(x)
             stats[key], stats["ci95"][key] = mu, [lo, hi]
-        for key in LEVEL_FIGURES + AREA_FIGURES:
+        for key in (k for k in figures if "time_to_" in k):
             recorded = [r["metrics"] for r in episodes.values() if key in r["metrics"]]
             reached = [m[key] is not None for m in recorded]
             prefix = "area_" if key.startswith("area_") else ""
@@ -101,7 +127,8 @@ def summarise(config: SweepConfig, rows: Sequence[Mapping], condition: str) -> d
 
 
 def _paired(reference: Mapping, method: Mapping, figures: Sequence[str], limit: float) -> dict:
-    """Paired differences method - reference (and ratios for ``RATIO_FIGURES``)."""
+    """Paired differences method - reference, and ratios method / reference with the
+    direction that is better (``ratio_direction``)."""
     from scenesense_explore.metrics import paired_ratio_ci
 
     shared = sorted(set(reference) & set(method))
@@ -115,10 +142,19 @@ def _paired(reference: Mapping, method: Mapping, figures: Sequence[str], limit: 
             continue
         d, lo, hi = paired_difference_ci(new[keep], old[keep])
         out[key] = {"difference": d, "ci95": [lo, hi]}
-        if key in RATIO_FIGURES:
+        better = ratio_direction(key)
+        if better is not None:
             r, rlo, rhi = paired_ratio_ci(new[keep], old[keep])
-            out[key].update(ratio=r, ratio_ci95=[rlo, rhi])
+            out[key].update(ratio=r, ratio_ci95=[rlo, rhi], better=better)
     return out
+
+
+def ratio_direction(key: str) -> str | None:
+    """Which ratio against the reference is better, "lower" or "higher", for the figures
+    also given as ratios (None for the others)."""
+    if key in RATIO_FIGURES:
+        return "lower"
+    return "higher" if HIGHER_IS_BETTER.fullmatch(key) else None
 
 
 def write_report(folder: str | Path, out: str | Path | None = None) -> list[Path]:
@@ -167,8 +203,10 @@ def _preamble(config: SweepConfig, rows: Sequence[Mapping]) -> list[str]:
         + ".",
         "",
         "Means with 95 % percentile-bootstrap intervals over episodes. A coverage level never "
-        "reached counts at the time limit (the count of such episodes is given). Paired "
-        "differences resample (house, seed) pairs shared with the reference.",
+        "reached counts at the time limit (the count of such episodes is given); coverage "
+        "after a budget an episode did not use up is its final coverage, and `*_per_100m2` "
+        "budgets scale with the reachable floor. Paired differences resample (house, seed) "
+        "pairs shared with the reference.",
         "",
     ]
 
@@ -207,7 +245,7 @@ def _latency_section(config: SweepConfig, summary: Mapping, plots: Sequence[str]
         + " | ".join(str(s[f"{prefix}not_reaching_{level}"]) for s in methods.values())
         + " |"
         for prefix, what in (("", "coverage"), ("area_", "floor area"))
-        for level in (50, 80, 90)
+        for level in (int(level * 100) for level in levels_for(config))
     ]
     lines += [
         f"| {key} | " + " | ".join(_cell(s[key], s["ci95"][key]) for s in methods.values()) + " |"
@@ -218,7 +256,7 @@ def _latency_section(config: SweepConfig, summary: Mapping, plots: Sequence[str]
         lines += [
             "",
             "Paired differences, method - reference (same house and seed), and ratios "
-            "method / reference:",
+            "method / reference (lower is better for times, higher for coverage):",
             "",
             "| figure | " + " | ".join(f"{n} - {p['method']}" for n, p in paired.items()) + " |",
             "|---|" + "---|" * len(paired),
@@ -230,12 +268,14 @@ def _latency_section(config: SweepConfig, summary: Mapping, plots: Sequence[str]
                 for p in paired.values()
             ]
             lines.append(f"| {key} | " + " | ".join(cells) + " |")
-        for key in RATIO_FIGURES:
+        higher = [key for key in figures if ratio_direction(key) == "higher"]
+        for key in (*RATIO_FIGURES, *higher):
             cells = [
                 _cell(p[key]["ratio"], p[key]["ratio_ci95"]) if p[key] else "-"
                 for p in paired.values()
             ]
-            lines.append(f"| ratio {key} | " + " | ".join(cells) + " |")
+            better = ratio_direction(key)
+            lines.append(f"| ratio {key} ({better} is better) | " + " | ".join(cells) + " |")
     lines.append("")
     lines += [f"![{p}]({p})" for p in plots]
     lines.append("")
