@@ -151,7 +151,16 @@ def house_file(text: str) -> str:
 
 
 def house_spec(text: str) -> int | str:
-    """A procedural house seed (an integer >= 0) or a path to a mesh or floor plan."""
+    """A procedural house seed (an integer >= 0), a generator and seed (``office:7``) or a
+    path to a mesh or floor plan."""
+    from scenesense_explore.houses import is_generator_spec, parse_generator_spec
+
+    if is_generator_spec(text):
+        try:
+            parse_generator_spec(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        return text
     try:
         seed = int(text)
     except ValueError:
@@ -167,7 +176,8 @@ def house_spec(text: str) -> int | str:
         return house_file(text)
     except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(
-            f"must be a house seed >= 0 or a path to a {_house_formats()} file, got {text!r}"
+            f"must be a house seed >= 0, GENERATOR:SEED (e.g. office:7) or a path to a "
+            f"{_house_formats()} file, got {text!r}"
         ) from None
 
 
@@ -242,12 +252,15 @@ def _house_options(args: argparse.Namespace) -> dict:
 def _house_from_args(args: argparse.Namespace):
     from scenesense_explore.houses import make_house
 
-    return make_house(args.mesh or args.floorplan or args.seed, **_house_options(args))
+    spec = args.mesh or args.floorplan
+    generator = {} if spec else {"generator": args.generator}
+    return make_house(spec or args.seed, **_house_options(args), **generator)
 
 
 def cmd_house(args: argparse.Namespace) -> int:
     """Write a house's mesh, ground truth and top-down picture."""
     from scenesense_explore.houses import export_mesh, split_of
+    from scenesense_explore.houses.floorplan import write_floorplan
     from scenesense_explore.houses.render import save_house_picture
 
     t0 = time.perf_counter()
@@ -259,6 +272,9 @@ def cmd_house(args: argparse.Namespace) -> int:
     gt_path = out / "ground_truth.npz"
     house.ground_truth.save(gt_path)
     picture = save_house_picture(house, out / "house.png")
+    files = {"mesh": str(mesh_path), "ground_truth": str(gt_path), "picture": str(picture)}
+    if args.write_plan:
+        files["floorplan"] = str(write_floorplan(house, out / "floorplan.png", args.pixel_size))
     gt = house.ground_truth
     summary = {
         "name": house.name,
@@ -272,7 +288,7 @@ def cmd_house(args: argparse.Namespace) -> int:
         "voxel_size_m": gt.voxel_size,
         "occupied_voxels": int(gt.occupancy.sum()),
         "build_seconds": round(build_s, 3),
-        "files": {"mesh": str(mesh_path), "ground_truth": str(gt_path), "picture": str(picture)},
+        "files": files,
     }
     (out / "house.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))
@@ -713,7 +729,7 @@ CLI_CALIBRATIONS = ("levels", "distance", "context")  # the predictor's CALIBRAT
 
 
 def _add_house_parser(sub: argparse._SubParsersAction) -> None:
-    from scenesense_explore.houses import MESH_FORMATS, PLAN_FORMATS
+    from scenesense_explore.houses import GENERATORS, MESH_FORMATS, PLAN_FORMATS
 
     p = sub.add_parser("house", help="generate (or load) a house; write mesh, ground truth, PNG")
     src = p.add_mutually_exclusive_group()
@@ -726,12 +742,23 @@ def _add_house_parser(sub: argparse._SubParsersAction) -> None:
         type=Path,
         help=f"a 2-D floor plan ({', '.join(PLAN_FORMATS)}; HouseExpo JSON) to extrude",
     )
+    p.add_argument(
+        "--generator",
+        choices=tuple(GENERATORS),
+        default="default",
+        help="procedural generator setting for --seed (apartment, office: the large worlds)",
+    )
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument(
         "--format",
         choices=[f.lstrip(".") for f in MESH_FORMATS],
         default="ply",
         help="mesh format",
+    )
+    p.add_argument(
+        "--write-plan",
+        action="store_true",
+        help="also write floorplan.png, a floor plan at --pixel-size that --floorplan reloads",
     )
     _add_house_options(p)
     p.set_defaults(func=cmd_house)
@@ -746,7 +773,8 @@ def _add_explore_parser(sub: argparse._SubParsersAction) -> None:
         "--house",
         type=house_spec,
         default="9",
-        help="procedural seed, mesh or floor-plan path (default 9, a test house)",
+        help="procedural seed, GENERATOR:SEED (e.g. office:7, apartment:9) or a mesh or "
+        "floor-plan path (default 9, a test house)",
     )
     p.add_argument(
         "--start",
@@ -861,7 +889,8 @@ def _add_datagen_parser(sub: argparse._SubParsersAction) -> None:
         choices=tuple(GENERATORS),
         default="default",
         help="procedural generator setting (varied, varied-sparse: the predictor's training "
-        "houses, the second with little or no furniture; wide-thin-bare: its generalisation set)",
+        "houses, the second with little or no furniture; wide-thin-bare: its generalisation "
+        "set; apartment, office: the large worlds)",
     )
     p.add_argument(
         "--house",

@@ -4,7 +4,8 @@ space's outline, extruded into walls on a floor slab under a ceiling.
 
 Every wall pixel becomes solid from the floor to ``wall_height_m``; runs of wall pixels are
 merged into boxes, so the ground truth is exact (``voxelize_boxes``) and the mesh stays small.
-The plan is closed by a one-pixel wall along its border.
+The plan is closed by a one-pixel wall along its border. ``write_floorplan`` goes the other
+way: a house's boxes rasterised into such an image, so generated worlds load as plans too.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from scenesense_explore.houses.geometry import Box, boxes_to_mesh
-from scenesense_explore.houses.groundtruth import voxelize_boxes
+from scenesense_explore.houses.groundtruth import TOUCH_EPS, voxelize_boxes
 from scenesense_explore.houses.house import House
 from scenesense_explore.houses.loading import HouseLoadError, start_in_largest_area
 
@@ -141,3 +142,47 @@ def house_from_floorplan(
     gt = voxelize_boxes(boxes, cfg.voxel_size)
     start = start_in_largest_area(gt, robot_radius, robot_height, path)
     return House(path.stem, boxes_to_mesh(boxes), gt, start, rooms=[], boxes=boxes, source=path)
+
+
+def write_floorplan(
+    house: House,
+    path: str | Path,
+    pixel_size_m: float = 0.05,
+    height_m: float = 1.0,
+    walls_only: bool = False,
+) -> Path:
+    """Write a house with boxes (procedural or from a plan) as a floor-plan PNG that
+    ``house_from_floorplan`` reads back at ``pixel_size_m``: a pixel is dark (0) where a
+    solid standing below ``height_m`` (default: the robot's height, so what blocks the
+    robot) overlaps it by more than 0.1 mm, white (255) elsewhere; ``walls_only`` leaves
+    furniture out, as the literature's plans do. Pixel (0, 0)'s corner is the house's point
+    (floor(x0 / v) * v, floor(y0 / v) * v) for its voxel size v, so reloaded plans keep the
+    voxel lattice."""
+    if house.boxes is None:
+        raise ValueError(f"{house.name} has no boxes to draw (a loaded mesh); use its ground truth")
+    if not (np.isfinite(pixel_size_m) and pixel_size_m > 0):
+        raise ValueError(f"pixel_size_m must be > 0 metres, got {pixel_size_m}")
+    solids = [
+        b
+        for b in house.boxes
+        if b.kind not in ("floor", "ceiling")
+        and b.lo[2] < height_m - TOUCH_EPS
+        and b.hi[2] > TOUCH_EPS
+        and (b.kind == "wall" or not walls_only)
+    ]
+    floor = [b for b in house.boxes if b.kind == "floor"] or house.boxes
+    v = house.ground_truth.voxel_size
+    lo = np.floor(np.min([b.lo[:2] for b in floor], axis=0) / v) * v
+    hi = np.max([b.hi[:2] for b in floor], axis=0)
+    shape = np.ceil((hi - lo) / pixel_size_m - 1e-9).astype(int)
+    walls = np.zeros(shape, dtype=bool)
+    for b in solids:
+        i0 = np.floor((np.asarray(b.lo[:2]) - lo + TOUCH_EPS) / pixel_size_m).astype(int)
+        i1 = np.floor((np.asarray(b.hi[:2]) - lo - TOUCH_EPS) / pixel_size_m).astype(int) + 1
+        walls[max(i0[0], 0) : i1[0], max(i0[1], 0) : i1[1]] = True
+    from PIL import Image
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(np.where(walls.T[::-1], 0, 255).astype(np.uint8)).save(path)
+    return path

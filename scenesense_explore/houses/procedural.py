@@ -1,4 +1,5 @@
-"""Seeded procedural houses: a hallway plan with rooms, doors and furniture placed along walls.
+"""Seeded procedural houses: a hallway plan with rooms, doors and furniture placed along walls,
+and the large worlds of ``buildings.py`` (apartments, office floors) furnished the same way.
 
 Every house is built from non-overlapping axis-aligned boxes, so its mesh is a set of closed
 boxes, its ground truth is exact, and MuJoCo can use the same boxes as collision geoms.
@@ -7,11 +8,18 @@ boxes, its ground truth is exact, and MuJoCo can use the same boxes as collision
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import ndimage
 
+from scenesense_explore.houses.buildings import (
+    APARTMENT,
+    OFFICE,
+    BuildingConfig,
+    Wall,
+    plan_building,
+)
 from scenesense_explore.houses.geometry import Box, boxes_to_mesh
 from scenesense_explore.houses.groundtruth import GroundTruth, voxelize_boxes
 from scenesense_explore.houses.house import House, Room
@@ -35,6 +43,31 @@ _PALETTE = {
     "bathtub": (0.95, 0.95, 0.97),
     "toilet": (0.97, 0.97, 0.97),
     "wardrobe": (0.62, 0.52, 0.40),
+    "cabinet": (0.55, 0.56, 0.58),
+}
+# Tables (width, depth, height): free-standing with chairs at both ends of the long sides,
+# but the coffee table (no chairs) and the desk (against a wall, one chair in front).
+_TABLE_SETS = {
+    "coffee_table": (1.0, 0.6, 0.45),
+    "dining_set": (1.4, 0.85, 0.75),
+    "desk_set": (1.2, 0.6, 0.75),
+    "desk_pod": (1.6, 1.4, 0.75),  # two desks face to face: four workstations
+    "meeting_table": (1.8, 0.9, 0.75),
+}
+# What each room kind is furnished with, tried in this order.
+_FURNITURE = {
+    "living": ["sofa", "shelf", "tv_stand", "coffee_table", "dining_set", "shelf"],
+    "kitchen": ["counter", "counter", "fridge", "dining_set"],
+    "bathroom": ["bathtub", "vanity", "toilet"],
+    "bedroom": ["bed", "nightstand", "wardrobe", "desk_set", "shelf"],
+    "hallway": ["console"],
+    "corridor": [],
+    "study": ["desk_set", "shelf", "shelf"],
+    "storage": ["shelf", "shelf", "cabinet", "cabinet"],
+    "office": ["desk_set", "shelf", "cabinet"],
+    "meeting": ["meeting_table", "tv_stand", "shelf"],
+    "open": ["shelf", "cabinet", "cabinet", "shelf"],
+    "restroom": ["vanity", "toilet", "toilet"],
 }
 
 
@@ -89,23 +122,36 @@ VARIED = HouseConfig(
     merge_rooms=0.2,
     furniture_density=(0.3, 1.8),
 )
-GENERATORS = {
+# ``apartment`` and ``office`` are the large worlds (buildings.py: the sources of their figures).
+GENERATORS: dict[str, HouseConfig | BuildingConfig] = {
     "default": HouseConfig(),
     "varied": VARIED,
     "varied-sparse": replace(VARIED, furniture_density=(0.0, 0.15)),
     "wide-thin-bare": HouseConfig(
         room_width=(4.4, 6.0), wall_thickness=(0.05, 0.08), furniture_tries=0
     ),
+    "apartment": APARTMENT,
+    "office": OFFICE,
 }
 
 
-@dataclass
-class _Wall:
-    horizontal: bool  # runs along x
-    coord: float  # y for horizontal walls, x for vertical walls
-    start: float
-    end: float
-    doors: list[tuple[float, float]] = field(default_factory=list)
+def generator_config(name: str) -> HouseConfig | BuildingConfig:
+    """The named generator setting, or a ValueError naming the known ones."""
+    if name not in GENERATORS:
+        raise ValueError(f"unknown house generator {name!r}; known: {', '.join(GENERATORS)}")
+    return GENERATORS[name]
+
+
+def parse_generator_spec(text: str) -> tuple[str, int]:
+    """(generator, seed) of a house spec ``NAME:SEED`` such as ``office:7``; a ValueError
+    for an unknown generator or a seed that is not an integer >= 0."""
+    name, sep, seed = text.partition(":")
+    if not sep:
+        raise ValueError(f"a generator house spec is NAME:SEED, got {text!r}")
+    generator_config(name)
+    if not (seed.isascii() and seed.isdigit()):
+        raise ValueError(f"house spec {text!r}: the seed after ':' must be an integer >= 0")
+    return name, int(seed)
 
 
 def _snap(v: float, step: float = 0.05) -> float:
@@ -137,13 +183,15 @@ def _intersect(span: tuple[float, float], others: list[tuple[float, float]]) -> 
 class _Builder:
     """Holds the random stream and the growing box list of one house."""
 
-    def __init__(self, seed: int, config: HouseConfig) -> None:
+    prefix = "procedural"  # house names: procedural-<seed>
+
+    def __init__(self, seed: int, config: HouseConfig | BuildingConfig) -> None:
         self.rng = np.random.default_rng(seed)
         self.cfg = config
         self.t = float(self.rng.choice(config.wall_thickness))
         self.boxes: list[Box] = []
         self.rooms: list[Room] = []
-        self.walls: list[_Wall] = []
+        self.walls: list[Wall] = []
         self.keepout: list[Rect] = []
         self.furniture_rects: list[Rect] = []
 
@@ -162,10 +210,10 @@ class _Builder:
         living = _snap(float(np.clip(rng.uniform(0.28, 0.4) * width, 3.0, 6.5)), 0.1)
 
         self.walls += [
-            _Wall(True, 0.0, 0.0, width),
-            _Wall(True, depth, 0.0, width),
-            _Wall(False, 0.0, 0.0, depth),
-            _Wall(False, width, 0.0, depth),
+            Wall(True, 0.0, 0.0, width),
+            Wall(True, depth, 0.0, width),
+            Wall(False, 0.0, 0.0, depth),
+            Wall(False, width, 0.0, depth),
         ]
         two_strips = depth - hall >= 2 * 2.4
         if two_strips:
@@ -177,7 +225,7 @@ class _Builder:
             strips = [(0.0, y_hall)]
         y_hall_top = y_hall + hall
         half = self.t / 2
-        self.walls.append(_Wall(False, living, 0.0, depth, [(y_hall + half, y_hall_top - half)]))
+        self.walls.append(Wall(False, living, 0.0, depth, [(y_hall + half, y_hall_top - half)]))
         self.rooms.append(Room("living room", "living", (half, half, living - half, depth - half)))
         self.rooms.append(
             Room(
@@ -187,10 +235,10 @@ class _Builder:
             )
         )
 
-        strip_rooms: list[tuple[Rect, _Wall]] = []
+        strip_rooms: list[tuple[Rect, Wall]] = []
         for y0, y1 in strips:
             hall_wall_y = y_hall if y1 <= y_hall + 1e-9 else y_hall_top
-            wall = _Wall(True, hall_wall_y, living, width)
+            wall = Wall(True, hall_wall_y, living, width)
             if abs(hall_wall_y - depth) > 1e-9:
                 self.walls.append(wall)
             xs = [living]
@@ -199,7 +247,7 @@ class _Builder:
             xs.append(width)
             for x0, x1 in itertools.pairwise(xs):
                 if x0 > living and not self._chance(cfg.merge_rooms):
-                    self.walls.append(_Wall(False, x0, y0, y1))
+                    self.walls.append(Wall(False, x0, y0, y1))
                 strip_rooms.append(((x0 + half, y0 + half, x1 - half, y1 - half), wall))
 
         kinds = self._room_kinds(len(strip_rooms))
@@ -230,9 +278,22 @@ class _Builder:
         return kinds
 
     # ---------------------------------------------------------------- walls
+    def _half(self, wall: Wall) -> float:
+        return (self.t if wall.thickness is None else wall.thickness) / 2
+
+    def _overrun(self, wall: Wall, x: float) -> float:
+        """How far a horizontal wall runs past its end at ``x``: through the vertical walls
+        it meets there (their half thickness), else its own half thickness."""
+        meets = [
+            self._half(v)
+            for v in self.walls
+            if not v.horizontal and abs(v.coord - x) < 1e-9 and v.start <= wall.coord <= v.end
+        ]
+        return max(meets, default=self._half(wall))
+
     def build_shell(self, width: float, depth: float) -> None:
-        cfg, t = self.cfg, self.t
-        half = t / 2
+        cfg = self.cfg
+        half = max(self._half(w) for w in self.walls)  # the outer walls' outer faces
         self.boxes.append(
             Box(
                 (-half, -half, -cfg.voxel_size),
@@ -250,17 +311,23 @@ class _Builder:
                     "ceiling",
                 )
             )
+        spans = {
+            id(w): (w.start - self._overrun(w, w.start), w.end + self._overrun(w, w.end))
+            for w in self.walls
+            if w.horizontal
+        }
         horizontals = [w for w in self.walls if w.horizontal]
         wall_color = self.color("wall")
         for w in self.walls:
-            span = (w.start - half, w.end + half) if w.horizontal else (w.start, w.end)
+            half = self._half(w)
+            span = spans[id(w)] if w.horizontal else (w.start, w.end)
             cuts = (
                 []
                 if w.horizontal
                 else [
-                    (h.coord - half, h.coord + half)
+                    (h.coord - self._half(h), h.coord + self._half(h))
                     for h in horizontals
-                    if h.start - half <= w.coord <= h.end + half
+                    if spans[id(h)][0] <= w.coord <= spans[id(h)][1]
                 ]
             )
             solid = _subtract(span, cuts + w.doors)
@@ -280,17 +347,10 @@ class _Builder:
 
     # ---------------------------------------------------------------- furniture
     def furnish(self) -> None:
-        plans = {
-            "living": ["sofa", "shelf", "tv_stand", "coffee_table", "dining_set", "shelf"],
-            "kitchen": ["counter", "counter", "fridge", "dining_set"],
-            "bathroom": ["bathtub", "vanity", "toilet"],
-            "bedroom": ["bed", "nightstand", "wardrobe", "desk_set", "shelf"],
-            "hallway": ["console"],
-        }
         density = self.cfg.furniture_density
         d = 1.0 if density == (1.0, 1.0) else float(self.rng.uniform(*density))
         for room in self.rooms:
-            items = plans[room.kind]
+            items = self._items(room)
             if d != 1.0:
                 keep = [i for i in items if self.rng.random() < d]
                 items = keep + [i for i in items if self.rng.random() < d - 1.0]
@@ -298,6 +358,10 @@ class _Builder:
                 for _ in range(self.cfg.furniture_tries):
                     if self._try_place(item, room.rect):
                         break
+
+    def _items(self, room: Room) -> list[str]:
+        """The furniture planned for a room, in the order it is tried."""
+        return _FURNITURE[room.kind]
 
     def _try_place(self, item: str, room: Rect) -> bool:
         rng = self.rng
@@ -314,8 +378,9 @@ class _Builder:
             "nightstand": ((0.4, 0.5), (0.4, 0.45), 0.55),
             "wardrobe": ((1.0, 1.8), (0.55, 0.65), 2.0),
             "console": ((0.8, 1.2), (0.25, 0.3), 0.8),
+            "cabinet": ((0.4, 0.9), (0.45, 0.6), 1.1),  # filing cabinet
         }
-        if item in ("coffee_table", "dining_set", "desk_set"):
+        if item in _TABLE_SETS:
             return self._place_table_set(item, room)
         (w0, w1), (d0, d1), height = specs[item]
         w, d = _snap(rng.uniform(w0, w1)), _snap(rng.uniform(d0, d1))
@@ -338,12 +403,7 @@ class _Builder:
 
     def _place_table_set(self, item: str, room: Rect) -> bool:
         rng = self.rng
-        kind = {
-            "coffee_table": (1.0, 0.6, 0.45),
-            "dining_set": (1.4, 0.85, 0.75),
-            "desk_set": (1.2, 0.6, 0.75),
-        }[item]
-        w, d, h = kind
+        w, d, h = _TABLE_SETS[item]
         x0, y0, x1, y1 = room
         margin = 0.7 if item != "desk_set" else 0.0
         if item == "desk_set":  # desk against the south or north wall, chair in front
@@ -484,7 +544,7 @@ def _split_rect(rect: Rect, side: int, thickness: float) -> tuple[Rect, Rect]:
 
 
 def connectivity_report(
-    gt: GroundTruth, rooms: list[Room], cfg: HouseConfig
+    gt: GroundTruth, rooms: list[Room], cfg: HouseConfig | BuildingConfig
 ) -> tuple[bool, np.ndarray, np.ndarray]:
     """(all rooms reachable and no large unreachable pockets, navigable mask, reachable mask).
 
@@ -508,10 +568,106 @@ def connectivity_report(
     return True, nav, reach
 
 
-def generate_house(seed: int, config: HouseConfig | None = None) -> House:
+class _BuildingBuilder(_Builder):
+    """A corridor layout (buildings.py) furnished room by room. Connectivity is checked in
+    the room being furnished only: furniture stays inside its room and clear of every
+    doorway and open side, so it can cut nothing else off."""
+
+    def __init__(self, seed: int, config: BuildingConfig) -> None:
+        super().__init__(seed, config)  # draws the partitions' thickness
+        self.outer = float(self.rng.choice(config.exterior_thickness))
+        self.prefix = config.name
+        self.portals: dict[str, list] = {}
+        self._placed: dict[str, list[Box]] = {}
+        self._room: Room | None = None
+        self._shell: tuple[list[Box], np.ndarray, np.ndarray] | None = None
+
+    def plan(self) -> tuple[float, float]:
+        layout = plan_building(self.rng, self.cfg, self.t, self.outer)
+        self.walls, self.rooms, self.portals = layout.walls, layout.rooms, layout.portals
+        self.keepout += layout.keepout
+        return layout.width, layout.depth
+
+    def _items(self, room: Room) -> list[str]:
+        """Office density: a desk pod (four workstations) per ``4 * workstation_m2`` of open
+        plan, a second desk in offices of 1.5 workstation areas or more."""
+        per = self.cfg.workstation_m2
+        if room.kind == "open":
+            return ["desk_pod"] * max(1, round(room.area / (4 * per))) + _FURNITURE["open"]
+        if room.kind == "office":
+            return ["desk_set"] * max(0, int(room.area // (1.5 * per)) - 1) + _FURNITURE["office"]
+        return _FURNITURE[room.kind]
+
+    def furnish(self) -> None:
+        shell = list(self.boxes)
+        lo = np.array([b.lo for b in shell])
+        hi = np.array([b.hi for b in shell])
+        self._shell = (shell, lo, hi)
+        super().furnish()
+
+    def _commit(self, rect: Rect, boxes: list[Box]) -> bool:
+        self._room = next(r for r in self.rooms if self._inside(rect, r.rect))
+        if not super()._commit(rect, boxes):
+            return False
+        self._placed.setdefault(self._room.name, []).extend(boxes)
+        return True
+
+    def _still_connected(self, extra: list[Box]) -> bool:
+        """The room's navigable cells stay one piece (95 % of them) that reaches every
+        doorway and open side of the room."""
+        cfg, room = self.cfg, self._room
+        x0, y0, x1, y1 = room.rect
+        m = cfg.robot_radius + 2 * cfg.voxel_size  # every obstacle that can block a cell
+        lo_w, hi_w = (x0 - m, y0 - m), (x1 + m, y1 + m)
+        top = cfg.robot_height + cfg.voxel_size
+        shell, lo, hi = self._shell
+        near = np.flatnonzero(
+            (lo[:, 0] < hi_w[0])
+            & (hi[:, 0] > lo_w[0])
+            & (lo[:, 1] < hi_w[1])
+            & (hi[:, 1] > lo_w[1])
+            & (lo[:, 2] < top)
+        )
+        boxes = [_clip(b, lo_w, hi_w, top) for b in [shell[i] for i in near]]
+        boxes += self._placed.get(room.name, []) + extra
+        gt = voxelize_boxes(boxes, cfg.voxel_size)
+        nav = gt.navigable(cfg.robot_radius, cfg.robot_height)
+        xs, ys = gt.centers(0), gt.centers(1)
+        inside = ((xs > x0) & (xs < x1))[:, None] & ((ys > y0) & (ys < y1))[None, :]
+        labels, _ = ndimage.label(nav & inside)
+        reached: set[int] = set()
+        for horizontal, coord, a, b in self.portals[room.name]:
+            along, across = (xs, ys) if horizontal else (ys, xs)
+            near_a = (along > a) & (along < b)
+            near_c = np.abs(across - coord) < 0.8
+            mask = (
+                near_a[:, None] & near_c[None, :]
+                if horizontal
+                else near_c[:, None] & near_a[None, :]
+            )
+            hit = np.unique(labels[mask])
+            if not hit[hit > 0].size:
+                return False
+            reached.update(hit[hit > 0].tolist())
+        if len(reached) != 1:
+            return False
+        return (labels == reached.pop()).sum() >= 0.95 * (labels > 0).sum()
+
+
+def _clip(box: Box, lo: tuple[float, float], hi: tuple[float, float], top: float) -> Box:
+    """The part of a box inside an xy window and below ``top``."""
+    return Box(
+        (max(box.lo[0], lo[0]), max(box.lo[1], lo[1]), box.lo[2]),
+        (min(box.hi[0], hi[0]), min(box.hi[1], hi[1]), min(box.hi[2], top)),
+        box.color,
+        box.kind,
+    )
+
+
+def generate_house(seed: int, config: HouseConfig | BuildingConfig | None = None) -> House:
     """Build the house of this seed: identical for the same seed and config."""
     cfg = config or HouseConfig()
-    builder = _Builder(seed, cfg)
+    builder = (_BuildingBuilder if isinstance(cfg, BuildingConfig) else _Builder)(seed, cfg)
     width, depth = builder.plan()
     builder.build_shell(width, depth)
     gt0 = voxelize_boxes(builder.boxes, cfg.voxel_size)
@@ -520,10 +676,12 @@ def generate_house(seed: int, config: HouseConfig | None = None) -> House:
         raise RuntimeError(f"house {seed}: empty plan is not connected (generator bug)")
     builder.furnish()
     gt = voxelize_boxes(builder.boxes, cfg.voxel_size)
-    _, _, reach = connectivity_report(gt, builder.rooms, cfg)
+    ok, _, reach = connectivity_report(gt, builder.rooms, cfg)
+    if not ok:
+        raise RuntimeError(f"house {seed}: furniture cut the plan apart (generator bug)")
     start = _start_pose(gt, reach, builder.rooms, builder.rng, cfg)
     return House(
-        name=f"procedural-{seed}",
+        name=f"{builder.prefix}-{seed}",
         mesh=boxes_to_mesh(builder.boxes),
         ground_truth=gt,
         start_pose=start,
@@ -538,7 +696,7 @@ def _start_pose(gt, reach, rooms, rng, cfg) -> np.ndarray:
     clearance = ndimage.distance_transform_edt(reach) * gt.voxel_size
     ok = reach & (clearance > 0.2 + gt.voxel_size)
     xs, ys = gt.centers(0), gt.centers(1)
-    common = [r for r in rooms if r.kind in ("hallway", "living")]
+    common = [r for r in rooms if r.kind in ("hallway", "living", "corridor")]
     mask = np.zeros_like(ok)
     for room in common:
         x0, y0, x1, y1 = room.rect

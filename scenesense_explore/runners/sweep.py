@@ -51,8 +51,10 @@ class SweepConfigError(ValueError):
 @dataclass(frozen=True)
 class MethodSpec:
     """One method of a sweep: a registered preset (``method``, default the name) with planner
-    ``settings``, ``loop`` and ``prediction`` overrides, compared against ``reference``
-    (default: the sweep's)."""
+    ``settings``, ``loop`` and ``prediction`` overrides, what it trusts for stopping
+    (``stop``: ``trust``, a ``planners.TRUSTS`` name, and ``free_below``, see
+    ``EpisodeConfig.stop_free_below``), compared against ``reference`` (default: the
+    sweep's)."""
 
     name: str
     method: str
@@ -61,6 +63,7 @@ class MethodSpec:
     loop: Mapping[str, Any] = field(default_factory=dict)
     prediction: Mapping[str, Any] = field(default_factory=dict)
     reference: str | None = None
+    stop: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -200,7 +203,8 @@ class SweepConfig:
         reference = "optimistic"    # paired differences are against this method
         seeds = 3                   # episode seeds 0..2, or a list
         [houses]                    # split + count, seeds = [...], and/or paths = [...]
-                                    # (meshes, floor plans), options = {...} (HOUSE_OPTIONS)
+                                    # (meshes, floor plans), options = {...} (HOUSE_OPTIONS),
+                                    # generator = "office" (GENERATORS: the seeds' setting)
         split = "test"
         count = 10
         [loop]                      # LoopConfig fields for every method
@@ -210,7 +214,7 @@ class SweepConfig:
         [[robot]]                   # optional: name, preset (ROBOT_PRESETS), custom values
         [[sensor]]                  # optional: name, preset (CAMERA_PRESETS), custom values
         """
-        from scenesense_explore.houses import seeds_for
+        from scenesense_explore.houses import generator_config, seeds_for
 
         known = {"time_limit_s", "coverage_target", "reference", "seeds", "houses", "loop"}
         known |= {"planner", "latency", "methods", "robot", "sensor"}
@@ -219,6 +223,11 @@ class SweepConfig:
             raise SweepConfigError(f"unknown sweep config keys {sorted(unknown)}")
         spec = dict(data.get("houses", {}))
         options = spec.pop("options", {})
+        generator = spec.pop("generator", "default")
+        try:
+            generator_config(generator)
+        except ValueError as exc:
+            raise SweepConfigError(f"[houses]: {exc}") from exc
         houses: list[int | str] = []
         if "split" in spec or "count" in spec:
             try:
@@ -226,6 +235,8 @@ class SweepConfig:
             except ValueError as exc:
                 raise SweepConfigError(f"[houses]: {exc}") from exc
         houses += [int(s) for s in spec.pop("seeds", [])]
+        if generator != "default":  # seeds of another setting are GENERATOR:SEED specs
+            houses = [f"{generator}:{s}" for s in houses]
         houses += [str(p) for p in spec.pop("paths", [])]
         if spec:
             raise SweepConfigError(f"unknown [houses] keys {sorted(spec)}")
@@ -260,6 +271,9 @@ class SweepConfig:
         for axis in ("robots", "sensors"):
             if not data[axis]:
                 del data[axis]
+        for method in data["methods"]:
+            if not method["stop"]:
+                del method["stop"]
         return data
 
     def jobs(self) -> list[dict]:
@@ -311,6 +325,8 @@ class SweepConfig:
             "coverage_target": self.coverage_target,
             "house_options": dict(self.house_options) if isinstance(house, str) else {},
         }
+        if method.stop:  # only where set: older sweeps keep their job keys
+            job["stop"] = dict(method.stop)
         if robot is not None:  # only with a robot axis: older sweeps keep their job keys
             job["robot"] = {"name": robot.name, "spec": robot.robot()}
         if sensor is not None:
@@ -355,6 +371,14 @@ def episode_config(job: Mapping):
         from scenesense_explore.sensors import CameraConfig
 
         regime["camera"] = CameraConfig(**job["sensor"]["camera"])
+    stop = job.get("stop", {})
+    unknown = set(stop) - {"trust", "free_below"}
+    if unknown:
+        raise ValueError(f"a method's stop table takes trust and free_below, not {sorted(unknown)}")
+    if "trust" in stop:
+        regime["stop_trust"] = stop["trust"]
+    if "free_below" in stop:
+        regime["stop_free_below"] = float(stop["free_below"])
     return EpisodeConfig(
         seed=job["seed"],
         method=job["method"],
