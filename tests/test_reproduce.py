@@ -137,3 +137,13 @@ def test_the_published_sweeps_reproduce_on_their_quick_jobs(tmp_path):
         pytest.skip(f"committed on an AVX-512 host; this CPU is {cpu_kind()}")
     assert all(c.passed for c in checks), format_checks(checks)
     assert len({r["code_version"]["commit"] for r in rows}) == 1, "rows of one commit"
+
+
+def test_only_figures_both_rows_have_are_compared():
+    from scenesense_explore.runners.reproduce import _changed_fields
+
+    committed = {"time_to_90_s": 40.0, "collisions": 0}
+    fresh = {"time_to_90_s": 40.0, "collisions": 0, "coverage_auc": 0.7}
+    assert _changed_fields(committed, fresh) == []
+    assert _changed_fields(committed, {**fresh, "collisions": 1}) == ["collisions"]
+    assert _changed_fields(committed, None) == ["metrics (an episode failed)"]

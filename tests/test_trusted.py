@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from scenesense_explore.mapping import FREE, OCCUPIED, UNKNOWN
@@ -88,20 +88,20 @@ def test_stop_speed_inverts_the_stopping_distance(distance, delay):
     assert stop_speed(distance + 0.1, robot, delay) > v
 
 
-def _drive(grid, steps=40):
-    """A fast robot driving +x along PATH, its follower capped by the trusted-space law;
+def _drive(grid, steps=40, robot=FAST):
+    """A robot driving +x along PATH, its follower capped by the trusted-space law;
     (speeds, trusted lengths) per control step and where it ended, on a point-mass model of
     the robot."""
-    follower = PathFollower(PATH, FollowerConfig(robot=FAST))
+    follower = PathFollower(PATH, FollowerConfig(robot=robot))
     pose, speed, dt = np.array([0.0, 0.0, 0.0]), 0.0, 0.1
     speeds, trusted = [], []
     for _ in range(steps):
         rest = follower.rest(pose[:2])
-        horizon = FAST.stopping_distance(FAST.max_speed) + VOXEL
-        t = trusted_length(grid, rest, FAST, "observed", 0.01, 0.0, horizon)
-        follower.speed_limit = stop_speed(t - VOXEL, FAST)
+        horizon = robot.stopping_distance(robot.max_speed) + VOXEL
+        t = trusted_length(grid, rest, robot, "observed", 0.01, 0.0, horizon)
+        follower.speed_limit = stop_speed(t - VOXEL, robot)
         linear, _ = follower.command(pose)
-        step = FAST.max_accel * dt if linear > speed else FAST.braking_decel * dt
+        step = robot.max_accel * dt if linear > speed else robot.braking_decel * dt
         speed = float(np.clip(linear, speed - step, speed + step))
         speeds.append(speed)
         trusted.append(t)
@@ -118,8 +118,68 @@ def test_a_robot_heading_into_unknown_space_slows_to_stop_inside_what_it_trusts(
     assert free_speeds.max() == pytest.approx(FAST.cruise_speed), "observed free: no slowing"
 
 
+@settings(max_examples=25, deadline=None)
+@given(free_until=st.floats(0.6, 5.5), robot=st.sampled_from(sorted(ROBOT_PRESETS)))
+def test_at_every_step_the_braking_distance_fits_the_trusted_space(free_until, robot):
+    spec = ROBOT_PRESETS[robot]
+    speeds, trusted, end = _drive(corridor(free_until), steps=60, robot=spec)
+    stops = np.array([spec.stopping_distance(v) for v in speeds])
+    assert (stops <= trusted + 1e-9).all()
+    edge = VOXEL * (math.floor(free_until / VOXEL - 0.5) + 1)  # of the last free voxel
+    assert end + spec.radius <= edge + 1e-9, "it stops with its body inside"
+
+
 def test_safe_optimistic_plans_like_optimistic_and_trusts_only_observed_space():
     safe, optimistic = METHODS["safe-optimistic"], METHODS["optimistic"]
     assert safe.planner == optimistic.planner and safe.settings == optimistic.settings
     assert safe.stop_trust == "observed" and optimistic.stop_trust is None
     assert all(METHODS[m].stop_trust is None for m in METHODS if m != "safe-optimistic")
+
+
+def _layer_costmap(probability_ahead: float, from_x: float = 3.0):
+    """A band costmap predicting ``probability_ahead`` for every column with x >= from_x."""
+    from scenesense_explore.mapping import Costmap2D
+
+    cost = np.full((100, 40), np.nan, np.float32)
+    x = (np.arange(100) - 20 + 0.5) * VOXEL
+    cost[x >= from_x] = probability_ahead
+    return Costmap2D(cost, np.array([-2.0, -2.0]), VOXEL)
+
+
+@pytest.mark.parametrize(
+    ("probability", "free_below", "trusted"),
+    [(0.1, 0.5, True), (0.6, 0.5, False), (0.6, 0.75, True), (0.3, 0.25, False)],
+)
+def test_predicted_trust_counts_unobserved_space_predicted_free(probability, free_below, trusted):
+    grid = corridor(3.0)  # observed free to x = 3 m, unknown beyond, predicted from x = 3 m
+    got = trusted_length(
+        grid,
+        PATH,
+        DEFAULT_ROBOT,
+        "predicted",
+        clearance=0.01,
+        margin=0.0,
+        horizon_m=5.0,
+        predicted=_layer_costmap(probability),
+        free_below=free_below,
+    )
+    if trusted:
+        assert got == math.inf
+    else:
+        assert got == pytest.approx(3.0 - 0.25, abs=0.06)
+
+
+def test_predicted_trust_never_trusts_unpredicted_or_observed_occupied_space():
+    kw = dict(clearance=0.01, margin=0.0, horizon_m=5.0, free_below=0.5)
+    gap = _layer_costmap(0.0, from_x=4.0)  # nothing predicted between 3 and 4 m
+    got = trusted_length(corridor(3.0), PATH, DEFAULT_ROBOT, "predicted", predicted=gap, **kw)
+    assert got == pytest.approx(3.0 - 0.25, abs=0.06)
+    none = trusted_length(corridor(3.0), PATH, DEFAULT_ROBOT, "predicted", predicted=None, **kw)
+    assert none == pytest.approx(3.0 - 0.25, abs=0.06), "no layer: observed trust"
+    wall = corridor(8.0, obstacle=(2.05, 0.05))
+    got = trusted_length(
+        wall, PATH, DEFAULT_ROBOT, "predicted", predicted=_layer_costmap(0.0), **kw
+    )
+    assert got == pytest.approx(2.0 - 0.25, abs=0.06)
+    with pytest.raises(ValueError, match="free_below"):
+        trusted_length(corridor(3.0), PATH, DEFAULT_ROBOT, "predicted", **{**kw, "free_below": 0})

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -14,10 +15,15 @@ from gymnasium import spaces
 from scenesense_explore.env.robot import Robot, RobotConfig
 from scenesense_explore.env.topdown import map_picture
 from scenesense_explore.houses import House, make_house, seeds_for
-from scenesense_explore.mapping import PAPER_CROP_SHAPE, MapConfig, OccupancyMap
+from scenesense_explore.mapping import (
+    PAPER_CROP_SHAPE,
+    IntegrationStats,
+    MapConfig,
+    OccupancyMap,
+)
 from scenesense_explore.metrics.coverage import CoverageTracker
 from scenesense_explore.robots import RobotSpec
-from scenesense_explore.sensors import CameraConfig, RGBDCamera
+from scenesense_explore.sensors import CameraConfig, Frame, RGBDCamera
 
 ACTION_TYPES = ("velocity", "discrete", "waypoint")
 OBSERVATION_KEYS = ("rgb", "depth", "pose", "local_map")
@@ -36,7 +42,9 @@ class SceneSenseExploreEnv(gym.Env):
       ``waypoint_range`` metres, reached by a built-in turn-then-drive follower).
     * Observations (a Dict, any subset of ``OBSERVATION_KEYS``): ``rgb`` uint8 (H, W, 3),
       ``depth`` float32 metres (0 = no return), ``pose`` float32 (x, y, yaw) and ``local_map``
-      int8 crop around the robot (-1 unknown, 0 free, 1 occupied; world-axis aligned).
+      int8 crop around the robot (-1 unknown, 0 free, 1 occupied; world-axis aligned). The
+      images are the current frame; the map (and coverage) hold the frames the camera's
+      ``latency`` has delivered.
     * Reward: newly observed volume (m³) minus ``collision_penalty`` for each second in
       contact. ``terminated`` when coverage reaches ``coverage_target``; ``truncated`` when the
       simulated time exceeds ``time_limit_s`` (the registered env also has a step limit).
@@ -190,7 +198,8 @@ class SceneSenseExploreEnv(gym.Env):
         self.trajectory = [self.pose]
         self.overlays = {}
         self._needs_reset = False
-        new_volume = self._observe()
+        self._in_flight: deque[tuple[float, Frame]] = deque()  # (capture time s, frame)
+        new_volume = self._observe(at_once=True)
         return self._observation(), self._info(new_volume)
 
     # ------------------------------------------------------------------ stepping
@@ -285,10 +294,17 @@ class SceneSenseExploreEnv(gym.Env):
         return contact_s, onsets, elapsed
 
     # ------------------------------------------------------------------ sensing
-    def _observe(self) -> float:
+    def _observe(self, at_once: bool = False) -> float:
+        """Capture a frame and map the frames whose perception latency has passed (all of
+        them ``at_once``: the robot stood at its start before the episode)."""
         x, y, yaw = self.pose
         self.frame = self.camera.render(x, y, yaw, rng=self.np_random)
-        stats = self.last_scan = self.map.integrate(self.frame)  # what the scan changed
+        self._in_flight.append((self.sim_time, self.frame))
+        due = self.sim_time - self.camera_config.latency + 1e-9
+        scans = []
+        while self._in_flight and (at_once or self._in_flight[0][0] <= due):
+            scans.append(self.map.integrate(self._in_flight.popleft()[1]))
+        stats = self.last_scan = IntegrationStats.combined(scans)  # what this step mapped
         self.coverage.update(stats.new_keys)
         return stats.newly_observed * self.map_config.voxel_size**3
 

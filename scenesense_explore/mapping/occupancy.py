@@ -172,6 +172,21 @@ class IntegrationStats:
     newly_observed: int  # voxels that were unknown before this scan
     new_keys: np.ndarray  # (newly_observed, 3) keys of those voxels
 
+    @classmethod
+    def combined(cls, scans: list[IntegrationStats]) -> IntegrationStats:
+        """What several scans did together (none: nothing), e.g. the frames a delayed
+        perception pipeline delivers in one control step."""
+        keys = [s.new_keys for s in scans] or [np.zeros((0, 3), np.int64)]
+        return cls(
+            rays=sum(s.rays for s in scans),
+            dropped=sum(s.dropped for s in scans),
+            traced=sum(s.traced for s in scans),
+            hits=sum(s.hits for s in scans),
+            misses=sum(s.misses for s in scans),
+            newly_observed=sum(s.newly_observed for s in scans),
+            new_keys=np.concatenate(keys, axis=0),
+        )
+
 
 class OccupancyMap:
     """Log-odds voxels (float32, NaN = unknown) in a dense block that grows on demand."""

@@ -225,6 +225,10 @@ class PathFollower:
         speed = cfg.cruise_speed * min(1.0, to_end / cfg.slow_down_distance + 0.3)
         start, radius, held = 0.0, np.inf, np.inf
         if self._braking:
+            # a fast robot arrives no faster than it can stop within the margin past the
+            # path's end (nothing further was checked); the slow-down above binds first for
+            # a slow one
+            speed = min(speed, self._braking_speed(to_end + cfg.max_deviation))
             # the stretch of path the robot is following, from behind the segment it is on to a
             # braking distance past the target (not another part that happens to pass close
             # by), and how far from it the robot plans to stay: the margin less the buffer, or

@@ -5,7 +5,10 @@ What a method *plans* through and what it *trusts for stopping* are separate cho
 method that plans through unknown space but trusts only observed free space for stopping
 (``safe-optimistic``, as FASTER keeps a back-up trajectory in known free space) drives only
 as fast as lets it brake, after its response time, before the first place along the rest of
-its path where its body, in its height band, would meet space it does not trust.
+its path where its body, in its height band, would meet space it does not trust. A
+prediction method may trust, beyond observed free space, the never-observed columns its
+predicted layer calls free: those whose highest predicted probability in the band lies below
+a threshold (``"predicted"`` trust).
 """
 
 from __future__ import annotations
@@ -15,10 +18,12 @@ import math
 
 import numpy as np
 
-from scenesense_explore.mapping import OCCUPIED, UNKNOWN, OccupancyMap
+from scenesense_explore.mapping import OCCUPIED, UNKNOWN, Costmap2D, OccupancyMap
 from scenesense_explore.robots import RobotSpec
 
-TRUSTS = ("observed", "unknown")  # observed free only; observed free plus unknown
+# observed free only; observed free plus unobserved space its predicted layer calls free;
+# observed free plus unknown
+TRUSTS = ("observed", "predicted", "unknown")
 
 
 def stop_speed(distance_m: float, robot: RobotSpec, delay_s: float = 0.0) -> float:
@@ -47,14 +52,20 @@ def trusted_length(
     clearance: float,
     margin: float,
     horizon_m: float,
+    predicted: Costmap2D | None = None,
+    free_below: float = 0.5,
 ) -> float:
     """Metres along ``path`` (from its first point) before the robot's body (its radius plus
     ``margin``, from ``clearance`` to ``clearance + height`` above the floor) would first
     touch an observed occupied voxel or, under ``"observed"`` trust, a column of its band
-    that has never been observed (the conservative policy's obstacle); ``inf`` when nothing
-    untrusted lies within ``horizon_m`` of path (where the path ends, the follower stops)."""
+    that has never been observed (the conservative policy's obstacle), or under
+    ``"predicted"`` trust such a column unless ``predicted`` (the layer's band costmap) gives
+    it a probability below ``free_below``; ``inf`` when nothing untrusted lies within
+    ``horizon_m`` of path (where the path ends, the follower stops)."""
     if trust not in TRUSTS:
         raise ValueError(f"trust must be one of {TRUSTS}, got {trust!r}")
+    if not 0.0 < free_below <= 1.0:
+        raise ValueError(f"free_below must lie in (0, 1], got {free_below}")
     path = np.asarray(path, float).reshape(-1, 2)
     if horizon_m <= 0:
         return 0.0
@@ -75,8 +86,14 @@ def trusted_length(
     shape = (*(cells.max(axis=0) + pad - lo + 1), max(k1 - k0, 1))
     band = occ_map.crop_keys(np.array([lo[0], lo[1], k0]), tuple(int(d) for d in shape))
     blocked = (band == OCCUPIED).any(axis=2)
-    if trust == "observed":
-        blocked |= (band == UNKNOWN).all(axis=2)
+    if trust != "unknown":
+        unobserved = (band == UNKNOWN).all(axis=2)
+        if trust == "predicted" and predicted is not None:
+            i, j = np.mgrid[0 : shape[0], 0 : shape[1]]
+            centres = (np.column_stack([i.ravel(), j.ravel()]) + lo + 0.5) * v
+            free = (predicted.at(centres) < free_below).reshape(shape[:2])  # NaN: not free
+            unobserved &= ~free
+        blocked |= unobserved
     disk = _disk_offsets(reach / v)
     idx = (cells - lo)[:, None, :] + disk[None, :, :]
     hit = blocked[idx[..., 0], idx[..., 1]].any(axis=1)

@@ -147,6 +147,9 @@ class EpisodeConfig:
     # what the robot trusts for stopping (planners.TRUSTS; None: the method's own, and a
     # method trusting what it plans through needs no cap beyond the follower's)
     stop_trust: str | None = None
+    # "predicted" trust: unobserved band columns predicted occupied with a probability below
+    # this count as free for stopping (the planner's own threshold is its hard_vote)
+    stop_free_below: float = 0.5
 
     def __post_init__(self) -> None:
         robot = robot_preset(self.robot)
@@ -159,6 +162,10 @@ class EpisodeConfig:
         resolve_method(self.method, self.planner, self.planner_settings)  # a clear error now
         if self.stop_trust is not None and self.stop_trust not in TRUSTS:
             raise ValueError(f"stop_trust must be one of {TRUSTS} or None, got {self.stop_trust!r}")
+        if not 0.0 < self.stop_free_below <= 1.0:
+            raise ValueError(f"stop_free_below must lie in (0, 1], got {self.stop_free_below}")
+        if self.trusted_for_stopping == "predicted" and self.prediction_config() is None:
+            raise ValueError("stop_trust 'predicted' needs a method with a predicted layer")
         self.prediction_config()
 
     @property
@@ -311,6 +318,11 @@ class EpisodeRunner:
         self.last_request_s = -np.inf  # receding horizon: when the last plan was requested
         self.since_check_s = 0.0  # stop and plan: simulated seconds since the last check
         self.stop_trust = config.trusted_for_stopping  # None: no trusted-space speed cap
+        # a robot that cannot stop within the follower's lookahead from its cruise speed (the
+        # cmu-fast and racecar presets) joins a new path only by a lead-in it can brake along;
+        # slower ones (default, turtlebot3) keep the plain join the published sweeps ran with
+        follower = config.follower
+        self.fast_joins = follower.stopping_distance(follower.cruise_speed) > follower.lookahead
         self.speed_caps = 0  # control steps on which the trusted-space cap bound
         self.failures = 0
         self.max_deviation = 0.0
@@ -417,8 +429,17 @@ class EpisodeRunner:
         robot = self.cfg.robot
         rest = self.follower.rest(self.env.robot.pose[:2])
         horizon = robot.stopping_distance(robot.max_speed) + self.env.map.voxel_size
+        predicted = self.band_costmap() if self.stop_trust == "predicted" else None
         trusted = trusted_length(
-            self.env.map, rest, robot, self.stop_trust, self.robot.clearance, 0.0, horizon
+            self.env.map,
+            rest,
+            robot,
+            self.stop_trust,
+            self.robot.clearance,
+            0.0,
+            horizon,
+            predicted,
+            self.cfg.stop_free_below,
         )
         limit = stop_speed(trusted - self.env.map.voxel_size, robot)
         self.follower.speed_limit = limit
@@ -514,7 +535,9 @@ class EpisodeRunner:
         moving robot, which cannot turn onto the path without leaving it, first drives a
         lead-in as long as its stopping distance, along the path it was following (else
         straight along its heading), and brakes and turns at its end; a robot at rest turns
-        in place."""
+        in place. A fast robot (``fast_joins``) gets no join without a lead-in where its
+        braking would carry it further off the new path than the follower's margin, and
+        leads in along the path it is following now."""
         pose = self.anchor_pose()
         here = pose[None, :2]
         if len(plan.path) < 2:  # turn in place: here
@@ -524,11 +547,17 @@ class EpisodeRunner:
         turn = abs(heading_error(np.array([0.0, 0.0, pose[2]]), plan.path[1] - pose[:2]))
         if turn > np.radians(cfg.corner_angle_deg):
             if speed >= self.cfg.loop.moving_speed:
-                stop = cfg.stopping_distance(speed) + 0.05
+                braking = cfg.stopping_distance(speed)
+                fast = self.fast_joins
+                if fast and braking * np.sin(min(turn, np.pi / 2)) > cfg.max_deviation:
+                    tries = []  # braking straight on would leave the new path's margin
+                stop = braking + 0.05
                 heading = np.array([np.cos(pose[2]), np.sin(pose[2])])
                 tries.insert(0, np.stack([pose[:2], pose[:2] + stop * heading]))
-                if self.last_rest is not None:
-                    rest = np.vstack([here, self.last_rest[1:]])
+                following = fast and self.follower is not None
+                left = self.follower.rest(pose[:2]) if following else self.last_rest
+                if left is not None:
+                    rest = np.vstack([here, left[1:]])
                     tries.insert(0, polyline_prefix(rest, stop))
             for joined in self.rolling_joins(plan.path, pose, speed):
                 if self.planner.still_valid(self.env.map, pose, replace(plan, path=joined)):

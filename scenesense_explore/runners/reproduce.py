@@ -188,10 +188,12 @@ def compare_sweep(
 
 
 def _changed_fields(a: Mapping | None, b: Mapping | None) -> list[str]:
+    """The figures both rows have that differ (a figure the code added after the committed
+    row was made has nothing to be compared with)."""
     if a is None or b is None:
         return [] if a == b else ["metrics (an episode failed)"]
     a, b = json.loads(json.dumps(a)), json.loads(json.dumps(b))  # as written to disk
-    return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+    return sorted(k for k in set(a) & set(b) if a[k] != b[k])
 
 
 def _describe(job: Mapping) -> str:

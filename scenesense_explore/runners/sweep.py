@@ -51,8 +51,10 @@ class SweepConfigError(ValueError):
 @dataclass(frozen=True)
 class MethodSpec:
     """One method of a sweep: a registered preset (``method``, default the name) with planner
-    ``settings``, ``loop`` and ``prediction`` overrides, compared against ``reference``
-    (default: the sweep's)."""
+    ``settings``, ``loop`` and ``prediction`` overrides, what it trusts for stopping
+    (``stop``: ``trust``, a ``planners.TRUSTS`` name, and ``free_below``, see
+    ``EpisodeConfig.stop_free_below``), compared against ``reference`` (default: the
+    sweep's)."""
 
     name: str
     method: str
@@ -61,6 +63,7 @@ class MethodSpec:
     loop: Mapping[str, Any] = field(default_factory=dict)
     prediction: Mapping[str, Any] = field(default_factory=dict)
     reference: str | None = None
+    stop: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -268,6 +271,9 @@ class SweepConfig:
         for axis in ("robots", "sensors"):
             if not data[axis]:
                 del data[axis]
+        for method in data["methods"]:
+            if not method["stop"]:
+                del method["stop"]
         return data
 
     def jobs(self) -> list[dict]:
@@ -319,6 +325,8 @@ class SweepConfig:
             "coverage_target": self.coverage_target,
             "house_options": dict(self.house_options) if isinstance(house, str) else {},
         }
+        if method.stop:  # only where set: older sweeps keep their job keys
+            job["stop"] = dict(method.stop)
         if robot is not None:  # only with a robot axis: older sweeps keep their job keys
             job["robot"] = {"name": robot.name, "spec": robot.robot()}
         if sensor is not None:
@@ -363,6 +371,14 @@ def episode_config(job: Mapping):
         from scenesense_explore.sensors import CameraConfig
 
         regime["camera"] = CameraConfig(**job["sensor"]["camera"])
+    stop = job.get("stop", {})
+    unknown = set(stop) - {"trust", "free_below"}
+    if unknown:
+        raise ValueError(f"a method's stop table takes trust and free_below, not {sorted(unknown)}")
+    if "trust" in stop:
+        regime["stop_trust"] = stop["trust"]
+    if "free_below" in stop:
+        regime["stop_free_below"] = float(stop["free_below"])
     return EpisodeConfig(
         seed=job["seed"],
         method=job["method"],

@@ -121,6 +121,10 @@ class CameraConfig:
     term for a share of the depth, the quadratic one (per metre) for stereo cameras, whose
     error grows with the square of the distance (z^2 / (focal x baseline) x disparity error);
     ``dropout`` is the probability that a pixel returns 0 (flagged failed, too).
+
+    ``latency`` (seconds) runs from a frame's capture to its voxels being in the map (and so
+    visible to planning and the path re-check): the sensor pipeline's delay, 0 for an ideal
+    one. The env holds each frame that long (rounded up to its control steps).
     """
 
     width: int = 256
@@ -133,6 +137,7 @@ class CameraConfig:
     dropout: float = 0.0
     min_range: float = 0.0  # metres of z-depth
     depth_noise_quadratic: float = 0.0  # per metre: sigma = depth_noise_quadratic * z^2
+    latency: float = 0.0  # seconds from capture to the map
 
     def __post_init__(self) -> None:
         if self.width < 1 or self.height < 1:
@@ -153,6 +158,8 @@ class CameraConfig:
             )
         if not 0 <= self.dropout < 1:
             raise ValueError(f"dropout must lie in [0, 1), got {self.dropout}")
+        if not (math.isfinite(self.latency) and 0 <= self.latency <= 10):
+            raise ValueError(f"latency must lie in [0, 10] seconds, got {self.latency}")
 
     @property
     def vfov_deg(self) -> float:

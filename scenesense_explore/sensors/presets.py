@@ -1,27 +1,31 @@
 """Named camera presets: the ideal camera of today's experiments and two realistic ones.
 
-=========  ======  =========  ========  =====  =====================  =======
-preset     pixels  HFOV/VFOV  range     min    sigma(z)               dropout
-=========  ======  =========  ========  =====  =====================  =======
-ideal      256^2   90 / 90    6.0 m     0      0                      0
-d435       128x75  87 / 58.2  4.0 m     0.28   0.01 z^2 (4 cm @ 2 m)  5 %
-short      128^2   90 / 90    3.2 m     0      0.0019 z^2             0
-=========  ======  =========  ========  =====  =====================  =======
+=========  ======  =========  ========  =====  =====================  =======  =======
+preset     pixels  HFOV/VFOV  range     min    sigma(z)               dropout  latency
+=========  ======  =========  ========  =====  =====================  =======  =======
+ideal      256^2   90 / 90    6.0 m     0      0                      0        0
+d435       128x75  87 / 58.2  4.0 m     0.28   0.01 z^2 (4 cm @ 2 m)  5 %      0.1 s
+short      128^2   90 / 90    3.2 m     0      0.0019 z^2             0        0
+=========  ======  =========  ========  =====  =====================  =======  =======
 
 Sources. ``d435``: Intel RealSense D400 series product family datasheet (D435): depth field
 of view 87 deg x 58 deg, minimum depth (Min-Z) about 0.28 m at the full 1280 x 720
-resolution, depth accuracy better than 2 % at 2 m; the 2 % is taken as one standard deviation
-(sigma(2 m) = 0.04 m, so 0.01 / m x z^2), a pessimistic reading: Intel's depth-tuning white
-paper gives an RMS error of z^2 x 0.08 px / (focal px x 0.05 m baseline), 0.0036 / m x z^2
-at 848 px. Usable range indoors about 3-4 m (Intel quotes an ideal 0.3-3 m). The 5 % dropout
-is a chosen share, not a measured one: the datasheet's fill rate (99 %) is for a flat
-textured target, while rooms lose pixels on dark, shiny and edge surfaces. The 128 px width
-matches the env's default; the height follows the 58 deg vertical field of view through the
-pinhole model (``height_for_vfov``). ``short``: the 3.2 m mapped range and 90 deg HFOV of
-Habitat exploration work (Occupancy Anticipation, ECCV 2020) with a Kinect-class quadratic
-noise term (Nguyen, Izadi and Lovell, 3DIMPVT 2012: sigma_z ~ 0.0012 + 0.0019 (z - 0.4)^2 m;
-the quadratic term kept). ``ideal`` is ``CameraConfig()`` exactly (256 x 256); the env and
-episodes default to its 128 x 128 version.
+resolution, depth accuracy better than 2 % at 2 m; the 2 % is taken as one standard
+deviation (sigma(2 m) = 0.04 m, so 0.01 / m x z^2), a pessimistic reading: Intel's depth-
+tuning white paper gives an RMS error of z^2 x 0.08 px / (focal px x 0.05 m baseline),
+0.0036 / m x z^2 at 848 px. Usable range indoors about 3-4 m (Intel quotes an ideal 0.3-3
+m). The 5 % dropout is a chosen share, not a measured one: the datasheet's fill rate (99 %)
+is for a flat textured target, while rooms lose pixels on dark, shiny and edge surfaces.
+The 128 px width matches the env's default; the height follows the 58 deg vertical field of
+view through the pinhole model (``height_for_vfov``). Its 0.1 s perception latency (capture
+to map) is a chosen figure, one control period: a 30 fps frame is at least 33 ms old when
+it arrives, USB cameras' visual latency is "in the order of tens-hundreds of milliseconds"
+(Intel's rs-latency-tool notes), and depth still has to be turned into voxels. ``short``:
+the 3.2 m mapped range and 90 deg HFOV of Habitat exploration work (Occupancy Anticipation,
+ECCV 2020) with a Kinect-class quadratic noise term (Nguyen, Izadi and Lovell, 3DIMPVT
+2012: sigma_z ~ 0.0012 + 0.0019 (z - 0.4)^2 m; the quadratic term kept). ``ideal`` is
+``CameraConfig()`` exactly (256 x 256); the env and episodes default to its 128 x 128
+version.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ D435_HFOV_DEG = 87.0  # Intel D435 datasheet, depth field of view (H)
 D435_VFOV_DEG = 58.0  # Intel D435 datasheet, depth field of view (V)
 D435_MIN_Z_M = 0.28  # Intel D435 datasheet, Min-Z at 1280 x 720
 D435_SIGMA_PER_M = 0.01  # 2 % at 2 m as one sigma: 0.04 m = 0.01 / m x (2 m)^2
+D435_LATENCY_S = 0.1  # capture to map: a chosen figure (see above), one control period
 KINECT_SIGMA_PER_M = 0.0019  # Nguyen et al. 2012, quadratic term of the axial noise
 
 
@@ -60,6 +65,7 @@ CAMERA_PRESETS: MappingProxyType[str, CameraConfig] = MappingProxyType(
             min_range=D435_MIN_Z_M,
             depth_noise_quadratic=D435_SIGMA_PER_M,
             dropout=0.05,
+            latency=D435_LATENCY_S,
         ),
         "short": CameraConfig(
             width=128,
