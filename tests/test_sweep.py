@@ -364,6 +364,26 @@ def test_report_intervals_match_a_hand_computed_case(tmp_path):
     assert "| time_to_90_s | 15 [10, 20] | 21 [12, 30] |" in report
 
 
+def test_ratios_where_some_method_reached_90_leave_out_pairs_no_method_finished(tmp_path):
+    data = {**TINY, "time_limit_s": 30.0, "seeds": 3}
+    data["methods"] = [{"name": "conservative"}, {"name": "optimistic"}]
+    config = SweepConfig.from_dict(data)
+    results = prepare_folder(config, tmp_path)
+    times = {"conservative": (10.0, 20.0, None), "optimistic": (5.0, 10.0, None)}
+    for name, per_seed in times.items():
+        for seed, t90 in enumerate(per_seed):
+            job = next(j for j in config.jobs() if (j["name"], j["seed"]) == (name, seed))
+            append_row(results, {**_fake_row(name, seed, t90, 1), "job": job})
+    paths = write_report(tmp_path)
+    paired = json.loads((tmp_path / "summary.json").read_text())["methods"]["optimistic"]
+    paired = paired["vs_reference"]
+    assert paired["time_to_90_s"]["ratio"] == pytest.approx(45 / 60)  # (5+10+30)/(10+20+30)
+    where = paired["time_to_90_s_where_reached"]
+    assert where["pairs"] == 2 and where["ratio"] == pytest.approx(15 / 30)
+    assert "speed_safety_zero.png" in {p.name for p in paths}
+    assert "where some method reached 90 %" in (tmp_path / "report.md").read_text()
+
+
 def test_report_of_an_empty_folder_is_a_clear_error(tmp_path):
     with pytest.raises(SweepConfigError, match="not a sweep folder"):
         write_report(tmp_path)

@@ -28,6 +28,7 @@ SAFETY_FIGURES = ("collision_free", "impact_speed_max_mps", "min_clearance_m")
 REPORT_FIGURES = (*EVENT_FIGURES, *SAFETY_FIGURES, "path_length_m", "planning_ms_median")
 SUMMARY_KEYS = ("time_to_80_s", "time_to_90_s", *EVENT_FIGURES)
 RATIO_FIGURES = ("time_to_90_s", "stop_time_s")  # also given as ratios against the reference
+REACHED_FIGURE = "time_to_90_s"  # also compared over the pairs where some method reached it
 # coverage after a budget (both traces) and the area under coverage over time: also ratios
 # against the reference, where higher is better (for RATIO_FIGURES lower is)
 HIGHER_IS_BETTER = re.compile(r"(area_)?coverage_(at_\w+|auc)")
@@ -91,6 +92,14 @@ def summarise(config: SweepConfig, rows: Sequence[Mapping], condition: str) -> d
         else:
             by_method[name][row_key(r)[:2]] = r
     limit = config.time_limit_s
+    # (house, seed) pairs where some method reached 90 %: an episode no method finishes
+    # counts at the limit for every method and pulls every ratio towards 1
+    finished = {
+        key
+        for episodes in by_method.values()
+        for key, r in episodes.items()
+        if r["metrics"].get(REACHED_FIGURE) is not None
+    }
     out: dict = {
         "condition": condition,
         "latency_model": job["latency_model"],
@@ -122,6 +131,12 @@ def summarise(config: SweepConfig, rows: Sequence[Mapping], condition: str) -> d
         if reference != name:
             stats["vs_reference"] = _paired(by_method[reference], episodes, figures, limit)
             stats["vs_reference"]["method"] = reference
+            kept = {k: r for k, r in episodes.items() if k in finished}
+            where = _paired(by_method[reference], kept, (REACHED_FIGURE,), limit)
+            stats["vs_reference"][f"{REACHED_FIGURE}_where_reached"] = {
+                "pairs": where["pairs"],
+                **(where[REACHED_FIGURE] or {}),
+            }
         out["methods"][name] = stats
     return out
 
@@ -276,6 +291,14 @@ def _latency_section(config: SweepConfig, summary: Mapping, plots: Sequence[str]
             ]
             better = ratio_direction(key)
             lines.append(f"| ratio {key} ({better} is better) | " + " | ".join(cells) + " |")
+        where = [p[f"{REACHED_FIGURE}_where_reached"] for p in paired.values()]
+        cells = [
+            f"{_cell(w['ratio'], w['ratio_ci95'])} ({w['pairs']} pairs)" if "ratio" in w else "-"
+            for w in where
+        ]
+        lines.append(
+            f"| ratio {REACHED_FIGURE} where some method reached 90 % | " + " | ".join(cells) + " |"
+        )
     lines.append("")
     lines += [f"![{p}]({p})" for p in plots]
     lines.append("")
@@ -378,7 +401,44 @@ def write_plots(
         ax.legend(fontsize=7, ncol=min(4, len(names)))
     fig.tight_layout()
     paths.append(_save(fig, out / f"time_to_90_by_house_{latency}.png"))
+    paths.append(_speed_against_safety(summary, names, colors, out))
     return paths
+
+
+def _speed_against_safety(summary: Mapping, names: Sequence[str], colors: Mapping, out: Path):
+    """Time to 90 % against collisions per episode, one point per method (95 % intervals
+    both ways): where each method sits between fast and safe under one condition."""
+    import matplotlib.pyplot as plt
+
+    condition = summary["condition"]
+    fig, ax = plt.subplots(figsize=(6, 4.5), dpi=110)
+    for name in names:
+        s = summary["methods"][name]
+        x, y = s.get("collisions"), s.get(REACHED_FIGURE)
+        if x is None or y is None:
+            continue
+        (xlo, xhi), (ylo, yhi) = s["ci95"]["collisions"], s["ci95"][REACHED_FIGURE]
+        ax.errorbar(
+            x,
+            y,
+            xerr=[[x - xlo], [xhi - x]],
+            yerr=[[y - ylo], [yhi - y]],
+            fmt="o",
+            color=colors[name],
+            capsize=3,
+            label=f"{name} ({s['episodes']})",
+        )
+    ax.set(
+        xlabel="collisions per episode",
+        ylabel="time to 90 % (s; unreached at the limit)",
+        title=f"Speed against safety ({condition}): means, 95 % intervals",
+    )
+    ax.title.set_fontsize(10)
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, out / f"speed_safety_{condition}.png")
 
 
 def mean_band(curves: np.ndarray, n_boot: int = 2000, seed: int = 0) -> tuple[np.ndarray, ...]:
