@@ -330,6 +330,8 @@ def _episode_config(args: argparse.Namespace):
         coverage_target=args.coverage_target,
         start_pose=None if args.start is None else tuple(args.start),
         no_return_as_free=args.no_return_as_free,
+        stop_trust=args.stop_trust,
+        stop_free_below=args.stop_free_below,
     )
 
 
@@ -765,7 +767,13 @@ def _add_house_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_explore_parser(sub: argparse._SubParsersAction) -> None:
-    from scenesense_explore.planners import GOAL_RULES, PLANNERS, method_names, planner_names
+    from scenesense_explore.planners import (
+        GOAL_RULES,
+        PLANNERS,
+        TRUSTS,
+        method_names,
+        planner_names,
+    )
     from scenesense_explore.runners import LATENCY_KINDS, LOOPS
 
     p = sub.add_parser("explore", help="run one exploration episode and write its metrics")
@@ -833,6 +841,18 @@ def _add_explore_parser(sub: argparse._SubParsersAction) -> None:
         "--latency-s", type=non_negative_float, default=0.1, help="seconds per plan for 'fixed'"
     )
     _add_regime_options(p)
+    p.add_argument(
+        "--stop-trust",
+        choices=TRUSTS,
+        default=None,
+        help="what the robot trusts for stopping, capping its speed (default: the method's)",
+    )
+    p.add_argument(
+        "--stop-free-below",
+        type=fraction,
+        default=0.5,
+        help="'predicted' trust: unobserved columns predicted occupied below this are free",
+    )
     p.add_argument("--time-limit", type=positive_float, default=600.0, help="simulated seconds")
     p.add_argument("--coverage-target", type=fraction, default=0.95)
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -112,3 +112,17 @@ def test_a_regime_sweep_reports_every_condition(tmp_path):
     assert summary["robot"] == "fast" and summary["sensor"] == "ideal"
     report = (tmp_path / "report.md").read_text()
     assert "## Robot `fast`, sensor `ideal`, latency model `zero`" in report
+
+
+def test_the_cli_sets_what_a_method_trusts_for_stopping(capsys):
+    parser = build_parser()
+    argv = ["explore", "--out", "x", "--method", "scenesense-vote", "--stop-trust", "predicted"]
+    episode = _episode_config(parser.parse_args([*argv, "--stop-free-below", "0.25"]))
+    assert episode.trusted_for_stopping == "predicted" and episode.stop_free_below == 0.25
+    plain = _episode_config(parser.parse_args(["explore", "--out", "x", "--method", "optimistic"]))
+    assert plain.trusted_for_stopping is None
+    no_layer = ["explore", "--out", "x", "--method", "optimistic", "--stop-trust", "predicted"]
+    assert main(no_layer) == 2
+    assert "needs a method with a predicted layer" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        parser.parse_args([*argv, "--stop-free-below", "1.5"])
