@@ -1,7 +1,8 @@
 """Planner plugins: the ``Planner`` interface, the frontier explorer (frontiers, OMPL path
-planning, fcl collision checking), the path follower, and the registry of plugins and
-methods. Nothing here imports the env, MuJoCo or torch."""
+planning, fcl collision checking), the clairvoyant reference, the path follower, and the
+registry of plugins and methods. Nothing here imports the env, MuJoCo or torch."""
 
+from scenesense_explore.planners.clairvoyant import ClairvoyantConfig, ClairvoyantPlanner
 from scenesense_explore.planners.collision import POLICIES, FclCollisionChecker
 from scenesense_explore.planners.explorer import GOAL_RULES, ExplorerConfig, FrontierExplorer
 from scenesense_explore.planners.follower import (
@@ -47,6 +48,8 @@ __all__ = [
     "POLICIES",
     "TRUSTS",
     "Candidate",
+    "ClairvoyantConfig",
+    "ClairvoyantPlanner",
     "ExplorerConfig",
     "FclCollisionChecker",
     "FollowerConfig",

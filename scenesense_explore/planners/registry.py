@@ -10,7 +10,8 @@ A *method* is a named preset: a plugin plus its settings, and where its predicte
 from. Sweeps, the CLI and reports name methods: ``conservative`` and ``optimistic`` are the
 frontier explorer with either collision policy; ``scenesense`` (K = 1) and ``scenesense-vote``
 (the checkpoint's K) the prediction-aware explorer fed the diffusion predictor, and ``oracle`` and
-``heuristic`` the same explorer fed the ground truth or a trivial rule (the controls).
+``heuristic`` the same explorer fed the ground truth or a trivial rule (the controls);
+``clairvoyant`` the coverage route planned with the whole ground truth known (the reference).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from typing import Any
 
+from scenesense_explore.planners.clairvoyant import ClairvoyantPlanner, clairvoyant_robot_settings
 from scenesense_explore.planners.explorer import FrontierExplorer, explorer_robot_settings
 from scenesense_explore.planners.interface import Planner
 from scenesense_explore.planners.predictive import PredictiveExplorer
@@ -30,11 +32,13 @@ ENTRY_POINT_GROUP = "scenesense_explore.planners"
 _PLUGINS: dict[str, Callable[..., Planner]] = {
     "frontier": FrontierExplorer.from_settings,
     "predictive": PredictiveExplorer.from_settings,
+    "clairvoyant": ClairvoyantPlanner.from_settings,
 }
 # plugin -> the settings that fit it to a robot platform (its body for the safety margins)
 _ROBOT_SETTINGS: dict[str, Callable[[RobotSpec], dict[str, Any]]] = {
     "frontier": explorer_robot_settings,
     "predictive": explorer_robot_settings,
+    "clairvoyant": clairvoyant_robot_settings,
 }
 
 
@@ -95,6 +99,12 @@ METHODS: dict[str, Method] = {
         {"policy": "conservative"},
         "control: a rule as the prediction (floor and walls continue)",
         {"source": "heuristic"},
+    ),
+    "clairvoyant": Method(
+        "clairvoyant",
+        {},
+        "reference: a tour of views planned with the whole ground truth known",
+        {"source": "oracle-map"},
     ),
 }
 
