@@ -446,3 +446,18 @@ def test_explore_and_compare_videos_from_the_cli(tmp_path):
     other = tmp_path / "other"
     main(["explore", "--house", "19", "--time-limit", "1", "--quiet", "--out", str(other)])
     assert main(["compare", runs[0], str(other), "--out", str(out)]) == 2
+
+
+def test_an_unfinished_sweep_reports_only_conditions_with_episodes(tmp_path):
+    data = {**TINY, "time_limit_s": 30.0}
+    data["latency"] = [{"name": "zero", "kind": "zero"}, {"name": "later", "kind": "zero"}]
+    data["methods"] = [{"name": "conservative"}, {"name": "optimistic"}]
+    config = SweepConfig.from_dict(data)
+    results = prepare_folder(config, tmp_path)
+    for job in (j for j in config.jobs() if j["latency_model"] == "zero"):
+        append_row(results, {**_fake_row(job["name"], job["seed"], 10.0, 1), "job": job})
+    names = {p.name for p in write_report(tmp_path)}
+    assert "summary_zero.json" in names and "summary_later.json" not in names
+    assert not any("later" in name for name in names)
+    report = (tmp_path / "report.md").read_text()
+    assert "## Conditions without finished episodes" in report and "`later`" in report

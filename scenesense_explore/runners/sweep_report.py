@@ -184,7 +184,9 @@ def write_report(folder: str | Path, out: str | Path | None = None) -> list[Path
         raise ValueError(f"{folder} has no finished episodes yet: run the sweep first")
     written, lines = [], [f"# Sweep report: {folder.name}", ""]
     lines += _preamble(config, rows)
-    for i, condition in enumerate(config.conditions()):
+    done = {job_condition(r["job"]) for r in rows}
+    waiting = [c for c in config.conditions() if c not in done]
+    for i, condition in enumerate(c for c in config.conditions() if c in done):
         summary = summarise(config, rows, condition)
         path = out / f"summary_{condition}.json"
         path.write_text(json.dumps(summary, indent=2))
@@ -195,6 +197,13 @@ def write_report(folder: str | Path, out: str | Path | None = None) -> list[Path
         plots = write_plots(config, rows, summary, out)
         written += plots
         lines += _latency_section(config, summary, [p.name for p in plots])
+    if waiting:  # a sweep still running or interrupted: no summaries or plots for these
+        lines += [
+            "## Conditions without finished episodes",
+            "",
+            ", ".join(f"`{c}`" for c in waiting),
+            "",
+        ]
     failures = [r for r in rows if r["error"] is not None]
     if failures:
         lines += ["## Failed episodes", "", "| house | seed | method | condition | error |"]
