@@ -183,3 +183,13 @@ def test_predicted_trust_never_trusts_unpredicted_or_observed_occupied_space():
     assert got == pytest.approx(2.0 - 0.25, abs=0.06)
     with pytest.raises(ValueError, match="free_below"):
         trusted_length(corridor(3.0), PATH, DEFAULT_ROBOT, "predicted", **{**kw, "free_below": 0})
+
+
+@settings(max_examples=30, deadline=None)
+@given(i=st.integers(-30, 110), j=st.integers(-30, 50), n=st.integers(1, 25), m=st.integers(1, 25))
+def test_a_costmap_window_reads_what_at_reads_at_the_cell_centres(i, j, n, m):
+    costmap = _layer_costmap(0.3)
+    ii, jj = np.mgrid[0:n, 0:m]
+    centres = (np.column_stack([ii.ravel(), jj.ravel()]) + [i, j] + 0.5) * VOXEL
+    expected = costmap.at(centres).reshape(n, m)
+    np.testing.assert_array_equal(costmap.window(np.array([i, j]), (n, m)), expected)

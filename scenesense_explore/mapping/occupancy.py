@@ -176,6 +176,8 @@ class IntegrationStats:
     def combined(cls, scans: list[IntegrationStats]) -> IntegrationStats:
         """What several scans did together (none: nothing), e.g. the frames a delayed
         perception pipeline delivers in one control step."""
+        if len(scans) == 1:
+            return scans[0]
         keys = [s.new_keys for s in scans] or [np.zeros((0, 3), np.int64)]
         return cls(
             rays=sum(s.rays for s in scans),

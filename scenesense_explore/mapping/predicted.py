@@ -36,6 +36,20 @@ class Costmap2D:
         out[inside] = self.cost[idx[inside, 0], idx[inside, 1]]
         return out
 
+    def window(self, first_cell: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        """Cost of the ``shape`` cells from world cell ``first_cell`` (floor(xy /
+        resolution)) on, NaN outside the grid or where nothing is predicted."""
+        out = np.full(shape, np.nan, np.float32)
+        lo = np.asarray(first_cell) - np.round(self.origin / self.resolution).astype(np.int64)
+        src = [
+            slice(max(a, 0), min(a + n, m))
+            for a, n, m in zip(lo, shape, self.cost.shape, strict=True)
+        ]
+        if all(s.stop > s.start for s in src):
+            dst = tuple(slice(s.start - a, s.stop - a) for s, a in zip(src, lo, strict=True))
+            out[dst] = self.cost[tuple(src)]
+        return out
+
 
 class PredictedLayer:
     """Fused predicted occupancy on the map's lattice (keys = floor(p / voxel_size)).

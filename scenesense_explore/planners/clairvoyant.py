@@ -38,7 +38,7 @@ from scenesense_explore.houses.groundtruth import GroundTruth
 from scenesense_explore.mapping import OCCUPIED, UNKNOWN, OccupancyMap, PredictedLayer
 from scenesense_explore.metrics.coverage import observable_mask, reachable_cells
 from scenesense_explore.planners.frontiers import path_lengths
-from scenesense_explore.planners.interface import Candidate, Plan
+from scenesense_explore.planners.interface import Candidate, Plan, escape_point, timed
 from scenesense_explore.robots import RobotSpec
 
 
@@ -519,26 +519,26 @@ class ClairvoyantPlanner:
         if isinstance(prior, PredictedLayer) and len(prior) and id(prior) != self._layer:
             self.know(occ_map, prior, pose)
         if self.truth is None:
-            return self._done(Plan("no_path"), t0)
+            return timed(Plan("no_path"), t0)
         xy = np.asarray(pose[:2], float)
         if not self.on_grid(xy[None]):
-            escape = self.escape_point(xy)
+            escape = escape_point(xy, lambda p: bool(self.on_grid(p[None])))
             if escape is None:
-                return self._done(Plan("start_in_collision"), t0)
-            return self._done(Plan("escape", np.stack([xy, escape])), t0)
+                return timed(Plan("start_in_collision"), t0)
+            return timed(Plan("escape", np.stack([xy, escape])), t0)
         self.refresh(occ_map)
         start = self.robot_cell(xy)
         if not self.planned or start is None:
-            return self._done(Plan("no_frontiers"), t0)
+            return timed(Plan("no_frontiers"), t0)
         order = self.order(start)
         candidates = [Candidate(self.views.poses[w, :2], 1.0, self.face(w)) for w in order]
         view = order[0]
         goal = self.views.poses[view, :2]
         common = dict(face=self.face(view), utility=1.0, candidates=candidates, detail=view)
         if np.hypot(*(goal - xy)) <= self.config.look_radius:
-            return self._done(Plan("ok", xy[None], goal=xy, look_on_arrival=True, **common), t0)
+            return timed(Plan("ok", xy[None], goal=xy, look_on_arrival=True, **common), t0)
         path = self.path_to(view, xy, start)
-        return self._done(Plan("ok", path, goal=goal, look_on_arrival=True, **common), t0)
+        return timed(Plan("ok", path, goal=goal, look_on_arrival=True, **common), t0)
 
     def face(self, view: int) -> np.ndarray:
         """The point a metre ahead of the view along its heading."""
@@ -562,18 +562,3 @@ class ClairvoyantPlanner:
         """The robot faces the view: it is done."""
         if plan.detail in self.planned:
             self.planned.remove(plan.detail)
-
-    def escape_point(self, xy: np.ndarray, max_distance: float = 0.6) -> np.ndarray | None:
-        """The nearest position over a navigable column on rings around ``xy`` (5 cm apart,
-        24 headings each), for a robot that has drifted inside its safety margin."""
-        for radius in np.arange(0.05, max_distance + 1e-9, 0.05):
-            for angle in np.linspace(0, 2 * np.pi, 24, endpoint=False):
-                p = xy + radius * np.array([np.cos(angle), np.sin(angle)])
-                if self.on_grid(p[None]):
-                    return p
-        return None
-
-    @staticmethod
-    def _done(plan: Plan, t0: float) -> Plan:
-        plan.compute_s = time.perf_counter() - t0
-        return plan

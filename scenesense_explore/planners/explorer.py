@@ -25,7 +25,7 @@ from scenesense_explore.planners.frontiers import (
     frontier_mask,
     score_frontiers,
 )
-from scenesense_explore.planners.interface import Candidate, Plan
+from scenesense_explore.planners.interface import Candidate, Plan, escape_point, timed
 from scenesense_explore.planners.ompl_planner import OmplConfig, SoftCost, plan_path
 from scenesense_explore.planners.tour import MAX_TOUR, tour_first
 from scenesense_explore.robots import DEFAULT_ROBOT, RobotSpec
@@ -293,12 +293,12 @@ class FrontierExplorer:
         overlays = {"frontiers": np.array([f.centroid for f in frontiers]).reshape(-1, 2)}
         xy = np.asarray(pose[:2], float)
         if not frontiers:
-            return self._done(Plan("no_frontiers", overlays=overlays), t0)
+            return timed(Plan("no_frontiers", overlays=overlays), t0)
         if not checker.is_free(xy[0], xy[1]):
-            escape = self.escape_point(xy)
+            escape = escape_point(xy, lambda p: self.checker.is_free(p[0], p[1]))
             if escape is None:
-                return self._done(Plan("start_in_collision", overlays=overlays), t0)
-            return self._done(Plan("escape", np.stack([xy, escape]), overlays=overlays), t0)
+                return timed(Plan("start_in_collision", overlays=overlays), t0)
+            return timed(Plan("escape", np.stack([xy, escape]), overlays=overlays), t0)
         nav = self.nav_grid()
         scored = self._score(frontiers, nav, pose, checker)
         if not scored:  # e.g. the robot stands where the grid cuts it off from open space
@@ -307,7 +307,7 @@ class FrontierExplorer:
         scored = [f for f in scored if f.retry_allowed]
         scored = self.reweigh([f for f in scored if f.in_sight] or scored)
         if not scored and all(f.retry_within is not None for f in frontiers):
-            return self._done(Plan("no_frontiers", overlays=overlays), t0)
+            return timed(Plan("no_frontiers", overlays=overlays), t0)
         if cfg.goal_rule == "nearest":
             scored.sort(key=lambda f: f.cost)
         elif cfg.goal_rule == "tour":
@@ -318,9 +318,9 @@ class FrontierExplorer:
         for frontier in scored[: cfg.goals_to_try]:
             plan = self._plan_to(frontier, xy, checker, candidates, overlays)
             if plan is not None:
-                return self._done(plan, t0)
+                return timed(plan, t0)
         status = "no_path" if scored else "no_reachable_frontier"
-        return self._done(Plan(status, candidates=candidates, overlays=overlays), t0)
+        return timed(Plan(status, candidates=candidates, overlays=overlays), t0)
 
     def _score(
         self,
@@ -376,18 +376,3 @@ class FrontierExplorer:
         if path is None or not checker.path_free(path):
             return None
         return Plan("ok", path, goal=frontier.viewpoint, **common)
-
-    def escape_point(self, xy: np.ndarray, max_distance: float = 0.6) -> np.ndarray | None:
-        """The nearest collision-free position on rings around ``xy`` (5 cm apart, 24
-        headings each), for a robot that has drifted inside its safety margin."""
-        for radius in np.arange(0.05, max_distance + 1e-9, 0.05):
-            for angle in np.linspace(0, 2 * np.pi, 24, endpoint=False):
-                p = xy + radius * np.array([np.cos(angle), np.sin(angle)])
-                if self.checker.is_free(p[0], p[1]):
-                    return p
-        return None
-
-    @staticmethod
-    def _done(plan: Plan, t0: float) -> Plan:
-        plan.compute_s = time.perf_counter() - t0
-        return plan

@@ -14,6 +14,8 @@ stop-and-plan loop.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -85,3 +87,24 @@ class Planner(Protocol):
     def still_valid(self, occ_map: Any, pose: np.ndarray, plan: Plan) -> bool:
         """May the robot keep following the rest of ``plan`` from ``pose``?"""
         ...
+
+
+def timed(plan: Plan, started_s: float) -> Plan:
+    """``plan`` with its ``compute_s`` set: the seconds since ``started_s``
+    (``time.perf_counter``)."""
+    plan.compute_s = time.perf_counter() - started_s
+    return plan
+
+
+def escape_point(
+    xy: np.ndarray, is_free: Callable[[np.ndarray], bool], max_distance: float = 0.6
+) -> np.ndarray | None:
+    """The nearest point ``is_free`` accepts on rings around ``xy`` (5 cm apart, 24 headings
+    each), for a robot that has drifted inside its safety margin; None within
+    ``max_distance`` metres."""
+    for radius in np.arange(0.05, max_distance + 1e-9, 0.05):
+        for angle in np.linspace(0, 2 * np.pi, 24, endpoint=False):
+            p = xy + radius * np.array([np.cos(angle), np.sin(angle)])
+            if is_free(p):
+                return p
+    return None

@@ -89,10 +89,7 @@ def trusted_length(
     if trust != "unknown":
         unobserved = (band == UNKNOWN).all(axis=2)
         if trust == "predicted" and predicted is not None:
-            i, j = np.mgrid[0 : shape[0], 0 : shape[1]]
-            centres = (np.column_stack([i.ravel(), j.ravel()]) + lo + 0.5) * v
-            free = (predicted.at(centres) < free_below).reshape(shape[:2])  # NaN: not free
-            unobserved &= ~free
+            unobserved &= ~(predicted.window(lo, shape[:2]) < free_below)  # NaN: not free
         blocked |= unobserved
     disk = _disk_offsets(reach / v)
     idx = (cells - lo)[:, None, :] + disk[None, :, :]
